@@ -1,0 +1,167 @@
+"""The paper's figures from tables (never from files): matplotlib, Agg backend.
+
+- :func:`theta_w_diagram`: Fig. 2a of the paper's phase diagram in theta-W space;
+- :func:`alpha_theta_diagram`: alpha_peak against theta with the block-model boundaries;
+- :func:`waveform_figure`: example waveforms with baseline window, onset and peak marked.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from .atomic import atomic_path  # noqa: E402
+from .constants import STANDARD_GRAVITY_MPS2  # noqa: E402
+from .model import collapse_boundary  # noqa: E402
+
+__all__ = ["theta_w_diagram", "alpha_theta_diagram", "waveform_figure", "save_figure",
+           "CLASS_STYLE"]
+
+#: Marker style of each class of condition / shot.
+CLASS_STYLE = {
+    "crater": dict(marker="o", facecolors="none", edgecolors="tab:blue", label="crater"),
+    "collapse": dict(marker="x", color="tab:red", label="collapse"),
+    "coexistence": dict(marker="^", facecolors="none", edgecolors="tab:purple",
+                        label="coexistence"),
+}
+
+
+def save_figure(fig, stem) -> list[Path]:
+    """Save ``fig`` as ``stem.png`` (150 dpi) and ``stem.svg``, atomically; close it."""
+    stem = Path(stem)
+    paths = []
+    for ext in ("png", "svg"):
+        p = stem.with_suffix(f".{ext}")
+        with atomic_path(p) as tmp:
+            fig.savefig(tmp, dpi=150, bbox_inches="tight", format=ext)
+        paths.append(p)
+    plt.close(fig)
+    return paths
+
+
+def theta_w_diagram(conditions: pd.DataFrame, theta_m_tbl: pd.DataFrame, ax=None):
+    """Phase diagram in theta-W space (paper, Fig. 2a).
+
+    Parameters
+    ----------
+    conditions : DataFrame
+        One row per (W, theta_deg) with ``class`` (crater / collapse / coexistence) and
+        ``n_shots``; marker area grows with the number of shots.
+    theta_m_tbl : DataFrame
+        From :func:`labkit.model.theta_m_table`: mean and standard error per W.
+    """
+    fig, ax = (ax.figure, ax) if ax is not None else plt.subplots(figsize=(6.4, 4.8))
+    for cls, style in CLASS_STYLE.items():
+        sel = conditions[conditions["class"] == cls]
+        if len(sel):
+            ax.scatter(sel["W"], sel["theta_deg"], s=25 + 25 * (sel["n_shots"] - 1),
+                       linewidths=1.2, zorder=3, **style)
+    if len(theta_m_tbl):
+        ax.errorbar(theta_m_tbl["W"], theta_m_tbl["theta_m_mean_deg"],
+                    yerr=theta_m_tbl["theta_m_sem_deg"].fillna(0), fmt="D", color="k",
+                    ms=5, capsize=3, label=r"$\theta_m$ (mean $\pm$ s.e.)", zorder=4)
+    ax.set_xlabel("water content W [-]")
+    ax.set_ylabel(r"inclination $\theta$ [deg]")
+    ax.set_ylim(0, 90)
+    ax.set_title(r"Outcomes in $\theta$-W space (marker size: shots per condition)")
+    ax.legend(loc="lower right", fontsize=8)
+    ax.grid(alpha=0.3)
+    return fig
+
+
+def alpha_theta_diagram(shots: pd.DataFrame, theta_m_deg: float, *, k_att=None, k_shots=None,
+                        g: float = STANDARD_GRAVITY_MPS2, w_range=None, ax=None):
+    """alpha_peak against theta with the block-model boundaries (paper, Fig. 2c).
+
+    Parameters
+    ----------
+    shots : DataFrame
+        Columns theta_deg, alpha_peak_mps2, outcome (already restricted to the W range).
+    theta_m_deg : float
+        The plateau theta_m [deg], drawn as a vertical line and used in the boundaries.
+    k_att : KEstimate, optional
+        k from the attenuation law: boundary with its k_low..k_high band.
+    k_shots : ShotFit, optional
+        k fitted from the shots: boundary (dashed).
+    g : float
+        Gravitational acceleration [m/s2].
+    w_range : (float, float), optional
+        For the title.
+    """
+    fig, ax = (ax.figure, ax) if ax is not None else plt.subplots(figsize=(6.4, 4.8))
+    for cls in ("crater", "collapse"):
+        sel = shots[shots["outcome"] == cls]
+        if len(sel):
+            ax.scatter(sel["theta_deg"], sel["alpha_peak_mps2"], s=28, linewidths=1.2,
+                       zorder=3, **CLASS_STYLE[cls])
+    amax = float(shots["alpha_peak_mps2"].max()) * 1.25 if len(shots) else 20.0
+    tmin = float(shots["theta_deg"].min()) - 2 if len(shots) else 0.0
+    th = np.linspace(max(0.0, tmin), theta_m_deg + 1.5, 600)
+    ax.plot(th, collapse_boundary(th, theta_m_deg, 1.0, g), "k-", lw=1.2, label="boundary, k = 1")
+    if k_att is not None:
+        ax.plot(th, collapse_boundary(th, theta_m_deg, k_att.k, g), "r-", lw=1.5,
+                label=f"k from attenuation = {k_att.k:.3f} ({k_att.method})")
+        lo = collapse_boundary(th, theta_m_deg, max(k_att.k_high, 1e-12), g)
+        hi = collapse_boundary(th, theta_m_deg, max(k_att.k_low, 1e-12), g)
+        ax.fill_between(th, lo, hi, color="r", alpha=0.12, lw=0,
+                        label=f"68 % band [{k_att.k_low:.3f}, {k_att.k_high:.3f}]")
+        ax.plot(th, lo, "r:", lw=1)
+        ax.plot(th, hi, "r:", lw=1)
+    if k_shots is not None and np.isfinite(k_shots.k) and k_shots.k > 0:
+        word = "fitted" if k_shots.status == "fit" else "bounded"
+        ax.plot(th, collapse_boundary(th, theta_m_deg, k_shots.k, g), "b--", lw=1.5,
+                label=f"k {word} from shots = {k_shots.k:.3f}")
+    ax.axvline(theta_m_deg, color="k", ls="--", lw=1, label=rf"$\theta_m$ = {theta_m_deg:.1f} deg")
+    ax.set_xlim(th[0], th[-1])
+    ax.set_ylim(0, amax)
+    ax.set_xlabel(r"inclination $\theta$ [deg]")
+    ax.set_ylabel(r"$\alpha_{peak}$ [m/s$^2$]")
+    if w_range is not None:
+        ax.set_title(rf"Block model, {w_range[0]:g} $\leq$ W $\leq$ {w_range[1]:g}")
+    ax.legend(loc="upper left", fontsize=7)
+    ax.grid(alpha=0.3)
+    return fig
+
+
+def waveform_figure(examples: list, max_panels: int = 4, window_ms: tuple = (-3.0, 12.0)):
+    """Example shots (paper, Fig. 2b): acceleration against time from the onset.
+
+    Parameters
+    ----------
+    examples : list of (run_id, Trace, PeakResult, outcome)
+        Traces in m/s2 with their reduction.
+    max_panels : int
+        At most this many panels.
+    window_ms : (float, float)
+        Time window around the onset [ms].
+    """
+    examples = examples[:max_panels]
+    n = max(1, len(examples))
+    fig, axes = plt.subplots(n, 1, figsize=(6.4, 2.2 * n), squeeze=False)
+    for ax, (rid, tr, res, outcome) in zip(axes[:, 0], examples, strict=False):
+        t0 = float(tr.stats.get("labkit", {}).get("time_origin_s", 0.0) or 0.0)
+        t = t0 + np.arange(tr.stats.npts) / tr.stats.sampling_rate
+        rel_ms = (t - res.onset_s) * 1e3
+        m = (rel_ms >= window_ms[0]) & (rel_ms <= window_ms[1])
+        ax.plot(rel_ms[m], tr.data[m], "k-", lw=0.7)
+        b0, b1 = ((np.array(res.baseline_window_s) - res.onset_s) * 1e3)
+        ax.axvspan(max(b0, window_ms[0]), b1, color="tab:green", alpha=0.2,
+                   label="baseline window")
+        ax.axvline(0.0, color="tab:orange", lw=1, label="onset")
+        ax.axhline(res.baseline_mps2, color="tab:green", lw=0.8, ls="--")
+        ax.plot([(res.t_peak_s - res.onset_s) * 1e3],
+                [res.baseline_mps2 + res.polarity * res.alpha_peak_mps2], "rv", ms=7,
+                label=rf"$\alpha_{{peak}}$ = {res.alpha_peak_mps2:.2f} m/s$^2$")
+        ax.set_ylabel(r"$\alpha$ [m/s$^2$]")
+        ax.set_title(f"{rid} ({outcome}), SNR {res.snr:.0f}", fontsize=9)
+        ax.legend(loc="lower right", fontsize=7)
+        ax.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel("time from the detected onset [ms]")
+    fig.tight_layout()
+    return fig

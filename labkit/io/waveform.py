@@ -1,0 +1,70 @@
+"""One entry point for every waveform: lab CSV exports and any format ObsPy reads."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from obspy import Stream, read
+from obspy.core.util import AttribDict
+
+from ..errors import InputError
+from ..provenance import record
+from .labcsv import read_lab_csv
+
+__all__ = ["read_waveform", "LAB_CSV_SUFFIXES"]
+
+#: File suffixes read by the lab CSV reader; everything else goes to ``obspy.read``.
+LAB_CSV_SUFFIXES = {".csv", ".txt", ".tsv", ".dat"}
+
+
+def read_waveform(path, *, accel_unit: str | None = None, time_unit: str | None = None,
+                  sensitivity_mV_per_mps2: float | None = None) -> Stream:
+    """Read a waveform file into a Stream of Traces whose samples are in m/s2.
+
+    Parameters
+    ----------
+    path : str or Path
+        A lab CSV export (suffix in :data:`LAB_CSV_SUFFIXES`) or any file ``obspy.read``
+        knows (miniSEED, SAC, GSE2, ...).
+    accel_unit, time_unit, sensitivity_mV_per_mps2
+        Defaults for lab CSVs whose header does not give units (see
+        :func:`labkit.io.labcsv.read_lab_csv`). ObsPy formats are taken to hold m/s2 after
+        ``stats.calib`` is applied.
+
+    Returns
+    -------
+    obspy.Stream
+        Each trace has ``stats.labkit.time_origin_s`` (time of sample 0 on the file's own
+        axis [s]: the CSV's time column; 0 for ObsPy formats) and a provenance entry in
+        ``stats.processing``.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise InputError(path, "file not found")
+    if not path.is_file():
+        raise InputError(path, "not a regular file")
+    if path.suffix.lower() in LAB_CSV_SUFFIXES:
+        return Stream([read_lab_csv(path, accel_unit=accel_unit, time_unit=time_unit,
+                                    sensitivity_mV_per_mps2=sensitivity_mV_per_mps2)])
+    if path.stat().st_size == 0:
+        raise InputError(path, "empty file; expected a waveform")
+    try:
+        st = read(str(path))
+    except TypeError as exc:  # ObsPy: "Unknown format for file ..."
+        raise InputError(path, f"not a lab CSV and not a format ObsPy reads ({exc})") from None
+    except Exception as exc:  # noqa: BLE001 - a corrupt file may raise anything inside ObsPy
+        raise InputError(path, f"ObsPy could not read it: {type(exc).__name__}: {exc}") from None
+    if len(st) == 0:
+        raise InputError(path, "ObsPy read no trace from it")
+    fmt = getattr(st[0].stats, "_format", "OBSPY")
+    for tr in st:
+        calib = float(getattr(tr.stats, "calib", 1.0) or 1.0)
+        tr.data = np.asarray(tr.data, dtype=np.float64) * calib
+        tr.stats.calib = 1.0
+        tr.stats.labkit = AttribDict({"source": str(path), "format": fmt,
+                                      "time_origin_s": 0.0, "first_data_line": None})
+        record(tr, 
+            f"labkit.io.waveform.read_waveform(path={path.name!r}, format={fmt!r}, "
+            f"calib_applied={calib:.9g})")
+    return st

@@ -1,0 +1,397 @@
+"""Reduction of one shot: impact onset, pre-impact baseline, alpha_peak.
+
+Pure functions on arrays first (``detect_onset``, ``fit_baseline``, ``pick_peak``,
+``reduce_samples``), then a thin wrapper on ObsPy Traces (``reduce_trace``) that appends each
+step to ``stats.processing`` so a trace carries its own provenance.
+
+The paper (Sec. 3, Fig. 2a) characterises each shot by alpha_peak, the magnitude of the
+impulsive acceleration of the container bottom; the spike is negative (downwards).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+from obspy.signal.filter import lowpass as _obspy_lowpass
+from obspy.signal.trigger import classic_sta_lta
+
+from .errors import ReductionError
+from .provenance import record
+
+__all__ = ["ReductionParams", "PeakResult", "robust_noise", "detect_onset", "fit_baseline",
+           "pick_peak", "clipped_samples", "reduce_samples", "reduce_trace", "FLAG_DESCRIPTIONS"]
+
+#: Scale factor from the median absolute deviation to the standard deviation of a Gaussian.
+MAD_TO_SIGMA = 1.482602218505602
+
+#: Flags a result may carry, and what they mean.
+FLAG_DESCRIPTIONS = {
+    "clipped": "samples at the digitiser's full scale: alpha_peak is a lower bound",
+    "no_baseline_room": "the onset is too early for a full pre-impact baseline window",
+    "low_snr": "alpha_peak / noise below the threshold",
+    "polarity": "the largest excursion has the sign opposite to the campaign's",
+    "nonfinite": "NaN or inf samples",
+}
+
+
+@dataclass(frozen=True)
+class ReductionParams:
+    """Parameters of the reduction; every time in seconds.
+
+    Attributes
+    ----------
+    onset_method : {'threshold', 'stalta'}
+        ``threshold``: the last sample before the largest excursion that lies within
+        ``onset_threshold_sigma`` robust standard deviations of the pre-impact median, plus one.
+        ``stalta``: the first sample where the classic STA/LTA ratio of the squared signal
+        exceeds ``stalta_on`` (ObsPy's ``classic_sta_lta``); it triggers later than the true onset.
+    onset_threshold_sigma : float
+        Threshold in units of the robust pre-impact noise [-].
+    sta_s, lta_s : float
+        STA and LTA window lengths [s].
+    stalta_on : float
+        STA/LTA trigger ratio [-].
+    baseline_window_s : float
+        Length of the pre-impact baseline window [s].
+    baseline_gap_s : float
+        Gap between the end of the baseline window and the onset [s].
+    baseline_min_s : float
+        Shorter available windows are flagged ``no_baseline_room`` [s].
+    baseline_mode : {'mean', 'linear'}
+        Remove the window's mean, or its least-squares line extrapolated over the record.
+    search_window_s : float or None
+        alpha_peak is searched in [onset, onset + search_window_s]; None: to the end [s].
+    lowpass_hz : float or None
+        Zero-phase 4-pole Butterworth low-pass before picking (ObsPy ``lowpass``) [Hz].
+    refine_peak : bool
+        Sub-sample refinement of the peak value and time: a least-squares parabola over the
+        top of the pulse (see :func:`pick_peak`).
+    min_snr : float
+        Below this alpha_peak / noise the result is flagged ``low_snr`` [-].
+    expected_polarity : int
+        -1 (negative spike, the paper), +1, or 0 for no check.
+    clip_level_mps2 : float or None
+        Full scale of the recorder [m/s2]; None: detect flat runs at the record's extremes.
+    min_clip_run : int
+        Consecutive samples at an extreme value that count as clipping.
+    """
+
+    onset_method: str = "threshold"
+    onset_threshold_sigma: float = 8.0
+    sta_s: float = 0.2e-3
+    lta_s: float = 5e-3
+    stalta_on: float = 5.0
+    baseline_window_s: float = 5e-3
+    baseline_gap_s: float = 0.2e-3
+    baseline_min_s: float = 1e-3
+    baseline_mode: str = "mean"
+    search_window_s: float | None = 20e-3
+    lowpass_hz: float | None = None
+    refine_peak: bool = True
+    min_snr: float = 10.0
+    expected_polarity: int = -1
+    clip_level_mps2: float | None = None
+    min_clip_run: int = 3
+
+    def __post_init__(self):
+        if self.onset_method not in ("threshold", "stalta"):
+            raise ValueError(f"onset_method: expected 'threshold' or 'stalta', "
+                             f"got {self.onset_method!r}")
+        if self.baseline_mode not in ("mean", "linear"):
+            raise ValueError(f"baseline_mode: expected 'mean' or 'linear', "
+                             f"got {self.baseline_mode!r}")
+        if self.expected_polarity not in (-1, 0, 1):
+            raise ValueError("expected_polarity: expected -1, 0 or 1")
+        for name in ("onset_threshold_sigma", "baseline_window_s", "baseline_min_s", "sta_s",
+                     "lta_s", "stalta_on"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name}: expected > 0, got {getattr(self, name)!r}")
+
+    def replace(self, **kw) -> ReductionParams:
+        """A copy with some fields changed."""
+        return dataclasses.replace(self, **kw)
+
+
+@dataclass(frozen=True)
+class PeakResult:
+    """The reduction of one shot.
+
+    Times are on the file's own axis [s] (``time_origin_s`` + index / sampling rate).
+    """
+
+    alpha_peak_mps2: float  # magnitude of the largest excursion from the baseline [m/s2]
+    t_peak_s: float  # time of it [s]
+    onset_s: float  # detected impact onset [s]
+    baseline_mps2: float  # baseline removed (value at the onset for 'linear') [m/s2]
+    noise_rms_mps2: float  # rms of the baseline window after removal [m/s2]
+    snr: float  # alpha_peak / noise [-]
+    polarity: int  # sign of the peak excursion: -1 or +1
+    flags: tuple[str, ...] = ()
+    i_onset: int = 0
+    i_peak: int = 0
+    baseline_window_s: tuple[float, float] = (0.0, 0.0)
+    baseline_slope_mps3: float = 0.0
+    sampling_rate_hz: float = 0.0
+    extra: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        """The JSON form printed by ``labkit pick --json``."""
+        return {
+            "alpha_peak_mps2": self.alpha_peak_mps2, "t_peak_s": self.t_peak_s,
+            "onset_s": self.onset_s, "baseline_mps2": self.baseline_mps2,
+            "noise_rms_mps2": self.noise_rms_mps2, "snr": self.snr,
+            "polarity": "negative" if self.polarity < 0 else "positive",
+            "flags": list(self.flags),
+            "baseline_window_s": list(self.baseline_window_s),
+            "sampling_rate_hz": self.sampling_rate_hz,
+        }
+
+
+def robust_noise(x: np.ndarray) -> tuple[float, float]:
+    """Median and robust standard deviation (1.4826 MAD) of ``x`` [same unit as x]."""
+    med = float(np.median(x))
+    return med, float(MAD_TO_SIGMA * np.median(np.abs(x - med)))
+
+
+def detect_onset(x: np.ndarray, fs: float, params: ReductionParams = ReductionParams()) -> int:
+    """Index of the first sample of the impact.
+
+    Parameters
+    ----------
+    x : ndarray
+        Samples [m/s2], finite.
+    fs : float
+        Sampling rate [Hz].
+    params : ReductionParams
+        ``onset_method`` and its thresholds.
+
+    Raises
+    ------
+    ReductionError
+        When no excursion stands above the noise.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    med, _ = robust_noise(x)
+    i_max = int(np.argmax(np.abs(x - med)))
+    # robust pre-impact level from the samples before the largest excursion
+    pre = x[:i_max] if i_max >= 16 else x[: max(16, len(x) // 10)]
+    b0, s0 = robust_noise(pre)
+    if s0 == 0.0:
+        s0 = float(np.std(pre)) or np.finfo(float).tiny
+    height = abs(x[i_max] - b0) / s0
+    if height < params.onset_threshold_sigma:
+        raise ReductionError(f"no impact found: the largest excursion is {height:.1f} sigma of "
+                             f"the pre-impact noise (threshold {params.onset_threshold_sigma})")
+    if params.onset_method == "threshold":
+        thr = params.onset_threshold_sigma * s0
+        below = np.nonzero(np.abs(x[: i_max + 1] - b0) <= thr)[0]
+        return int(below[-1] + 1) if below.size else 0
+    nsta = max(1, int(round(params.sta_s * fs)))
+    nlta = max(nsta + 1, int(round(params.lta_s * fs)))
+    if len(x) <= nlta:
+        raise ReductionError(f"record of {len(x)} samples shorter than the LTA window "
+                             f"({nlta} samples)")
+    ratio = classic_sta_lta(x - b0, nsta, nlta)
+    above = np.nonzero(ratio[: i_max + 1] > params.stalta_on)[0]
+    if above.size == 0:
+        raise ReductionError(f"no impact found: STA/LTA never exceeds {params.stalta_on}")
+    return int(above[0])
+
+
+def fit_baseline(x: np.ndarray, fs: float, i_onset: int,
+                 params: ReductionParams = ReductionParams()):
+    """Baseline of the pre-impact window ending ``baseline_gap_s`` before the onset.
+
+    Returns
+    -------
+    baseline : ndarray
+        Baseline at every sample [m/s2] (constant for 'mean').
+    noise_rms : float
+        rms of the window after removal [m/s2].
+    window : (int, int)
+        Sample indices [start, stop) of the window.
+    slope : float
+        Slope of the linear baseline [m/s3] (0 for 'mean').
+    short : bool
+        True when the window is shorter than ``baseline_min_s``.
+    """
+    gap = int(round(params.baseline_gap_s * fs))
+    nwin = max(2, int(round(params.baseline_window_s * fs)))
+    stop = max(0, i_onset - gap)
+    start = max(0, stop - nwin)
+    if stop - start < 2:
+        raise ReductionError(f"no room for a baseline: the onset is at sample {i_onset}, "
+                             f"{i_onset / fs * 1e3:.3f} ms after the start of the record")
+    short = (stop - start) < params.baseline_min_s * fs
+    w = x[start:stop]
+    n = np.arange(len(x), dtype=np.float64)
+    if params.baseline_mode == "linear":
+        slope_per_sample, intercept = np.polyfit(n[start:stop], w, 1)
+        baseline = intercept + slope_per_sample * n
+        slope = slope_per_sample * fs
+    else:
+        baseline = np.full(len(x), float(np.mean(w)))
+        slope = 0.0
+    resid = w - baseline[start:stop]
+    return baseline, float(np.sqrt(np.mean(resid**2))), (start, stop), float(slope), bool(short)
+
+
+def pick_peak(y: np.ndarray, i_start: int, i_stop: int, refine: bool = True,
+              top_fraction: float = 0.9, max_half_width: int = 25):
+    """Largest excursion of ``y`` (baseline removed) in [i_start, i_stop).
+
+    Returns (index, sub-sample offset in samples, signed value).
+
+    With ``refine``, a parabola is fitted by least squares to the samples around the maximum
+    of |y| that stay above ``top_fraction`` of it (at most ``max_half_width`` on each side):
+    its vertex gives the offset and the value. Averaging over the top of the pulse cuts the
+    noise on alpha_peak by about the square root of the number of samples there; a spike only
+    1-2 samples wide falls back to the parabola through the three samples around the maximum.
+    """
+    seg = np.abs(y[i_start:i_stop])
+    i = i_start + int(np.argmax(seg))
+    value = float(y[i])
+    if not refine or not 0 < i < len(y) - 1:
+        return i, 0.0, value
+    s = 1.0 if value >= 0 else -1.0
+    top = s * value * top_fraction
+    lo = i
+    while lo - 1 >= max(0, i - max_half_width) and s * y[lo - 1] >= top:
+        lo -= 1
+    hi = i
+    while hi + 1 <= min(len(y) - 1, i + max_half_width) and s * y[hi + 1] >= top:
+        hi += 1
+    if hi - lo + 1 >= 5:
+        xs = np.arange(lo, hi + 1, dtype=np.float64) - i
+        a, b, c = np.polyfit(xs, s * y[lo:hi + 1], 2)
+        if a < 0:
+            xv = -b / (2.0 * a)
+            if lo - i <= xv <= hi - i:
+                return i, float(xv), s * float(c - b * b / (4.0 * a))
+    a, b, c = s * y[i - 1], s * y[i], s * y[i + 1]
+    denom = a - 2.0 * b + c
+    offset = 0.0
+    if denom < 0:
+        offset = float(np.clip(0.5 * (a - c) / denom, -0.5, 0.5))
+        value = s * float(b - 0.25 * (a - c) * offset)
+    return i, offset, value
+
+
+def clipped_samples(x: np.ndarray, clip_level: float | None = None, min_run: int = 3) -> int:
+    """Number of samples that look saturated.
+
+    With ``clip_level`` [same unit as x]: samples with |x| >= clip_level. Without: samples in
+    runs of at least ``min_run`` consecutive equal values at the record's maximum or minimum.
+    """
+    if clip_level is not None:
+        return int(np.count_nonzero(np.abs(x) >= clip_level))
+    count = 0
+    for extreme in (np.max(x), np.min(x)):
+        at = x == extreme
+        if np.count_nonzero(at) < min_run:
+            continue
+        # lengths of runs of True
+        edges = np.diff(np.concatenate(([0], at.view(np.int8), [0])))
+        starts, stops = np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]
+        runs = stops - starts
+        count += int(runs[runs >= min_run].sum())
+    return count
+
+
+def reduce_samples(x: np.ndarray, fs: float, time_origin_s: float = 0.0,
+                   params: ReductionParams = ReductionParams()) -> PeakResult:
+    """Onset, baseline and alpha_peak of one record.
+
+    Parameters
+    ----------
+    x : ndarray
+        Acceleration samples [m/s2].
+    fs : float
+        Sampling rate [Hz].
+    time_origin_s : float
+        Time of sample 0 [s].
+    params : ReductionParams
+        Reduction parameters.
+
+    Returns
+    -------
+    PeakResult
+
+    Raises
+    ------
+    ReductionError
+        Non-finite samples, no impact above the noise, no samples before the onset.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    if x.ndim != 1 or len(x) < 16:
+        raise ReductionError(f"expected a 1-D record of at least 16 samples, got shape {x.shape}")
+    if not fs > 0:
+        raise ReductionError(f"sampling rate must be > 0 Hz, got {fs}")
+    bad = ~np.isfinite(x)
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise ReductionError(f"{int(bad.sum())} non-finite (NaN or inf) samples, the first at "
+                             f"sample {k} (t = {time_origin_s + k / fs:.6g} s)")
+    flags = []
+    i_on = detect_onset(x, fs, params)
+    baseline, noise, (w0, w1), slope, short = fit_baseline(x, fs, i_on, params)
+    if short:
+        flags.append("no_baseline_room")
+    y = x - baseline
+    if params.lowpass_hz is not None:
+        y = _obspy_lowpass(y, params.lowpass_hz, fs, corners=4, zerophase=True)
+    i_stop = len(y) if params.search_window_s is None else \
+        min(len(y), i_on + max(1, int(round(params.search_window_s * fs))))
+    i_pk, off, value = pick_peak(y, i_on, i_stop, refine=params.refine_peak)
+    alpha = abs(value)
+    polarity = -1 if value < 0 else 1
+    if params.expected_polarity and polarity != params.expected_polarity:
+        flags.append("polarity")
+    snr = alpha / noise if noise > 0 else float("inf")
+    if snr < params.min_snr:
+        flags.append("low_snr")
+    n_clip = clipped_samples(x, params.clip_level_mps2, params.min_clip_run)
+    if n_clip:
+        flags.append("clipped")
+    return PeakResult(
+        alpha_peak_mps2=alpha, t_peak_s=time_origin_s + (i_pk + off) / fs,
+        onset_s=time_origin_s + i_on / fs, baseline_mps2=float(baseline[i_on]),
+        noise_rms_mps2=noise, snr=snr, polarity=polarity, flags=tuple(flags), i_onset=i_on,
+        i_peak=i_pk, baseline_window_s=(time_origin_s + w0 / fs, time_origin_s + w1 / fs),
+        baseline_slope_mps3=slope, sampling_rate_hz=fs, extra={"n_clipped": n_clip},
+    )
+
+
+def params_from_setup(setup, overrides: dict | None = None) -> ReductionParams:
+    """Reduction parameters for a campaign: its polarity, clip level and [reduction] table."""
+    kw = dict(getattr(setup, "reduction", {}) or {})
+    kw.update(overrides or {})
+    kw.setdefault("expected_polarity", setup.polarity)
+    if setup.clip_level_mps2 is not None:
+        kw.setdefault("clip_level_mps2", setup.clip_level_mps2)
+    return ReductionParams(**kw)
+
+
+def reduce_trace(tr, params: ReductionParams = ReductionParams()) -> PeakResult:
+    """Reduce an ObsPy Trace (samples in m/s2) and append the steps to ``tr.stats.processing``.
+
+    The time origin is ``tr.stats.labkit.time_origin_s`` when present (lab CSVs), else 0 (the
+    first sample).
+    """
+    labkit_stats = getattr(tr.stats, "labkit", None) or {}
+    t0 = float(labkit_stats.get("time_origin_s", 0.0) or 0.0)
+    res = reduce_samples(tr.data, tr.stats.sampling_rate, t0, params)
+    record(tr, 
+        f"labkit.reduce.detect_onset(method={params.onset_method!r}, "
+        f"threshold_sigma={params.onset_threshold_sigma}) -> onset_s={res.onset_s:.6g}")
+    record(tr, 
+        f"labkit.reduce.fit_baseline(mode={params.baseline_mode!r}, "
+        f"window_s=[{res.baseline_window_s[0]:.6g}, {res.baseline_window_s[1]:.6g}]) -> "
+        f"baseline_mps2={res.baseline_mps2:.6g}, noise_rms_mps2={res.noise_rms_mps2:.3g}")
+    record(tr, 
+        f"labkit.reduce.pick_peak(lowpass_hz={params.lowpass_hz}, refine={params.refine_peak}) "
+        f"-> alpha_peak_mps2={res.alpha_peak_mps2:.6g} at t_peak_s={res.t_peak_s:.6g}, "
+        f"flags={list(res.flags)}")
+    return res

@@ -1,0 +1,247 @@
+"""The HTML report of a campaign: both phase diagrams, example waveforms, tables, provenance.
+
+``write_report`` writes into one folder (atomically, file by file):
+``index.html`` (self-contained: figures embedded as PNG), the figures as PNG and SVG,
+``k.json``, and the tables as CSV (shots, manifest, theta_m per W, conditions, k budget).
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import json
+import platform
+import sys
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from . import __version__
+from .analysis import Analysis
+from .atomic import atomic_write_text
+from .figures import alpha_theta_diagram, save_figure, theta_w_diagram, waveform_figure
+from .reduce import FLAG_DESCRIPTIONS
+
+__all__ = ["write_report", "k_summary", "versions"]
+
+
+def versions() -> dict:
+    """Versions of labkit and the libraries that shape its numbers."""
+    import lmfit
+    import matplotlib
+    import obspy
+    import scipy
+    import uncertainties
+
+    return {"labkit": __version__, "python": platform.python_version(), "numpy": np.__version__,
+            "scipy": scipy.__version__, "pandas": pd.__version__, "obspy": obspy.__version__,
+            "lmfit": lmfit.__version__, "uncertainties": uncertainties.__version__,
+            "matplotlib": matplotlib.__version__}
+
+
+def _clean(obj):
+    """JSON-safe: NaN/inf -> None, numpy scalars -> Python."""
+    if isinstance(obj, dict):
+        return {str(k): _clean(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return None
+    return obj
+
+
+def k_summary(a: Analysis) -> dict:
+    """The content of k.json."""
+    return _clean({
+        "k_attenuation": {"linear": a.k_linear.to_dict(), "montecarlo": a.k_mc.to_dict()},
+        "k_shots": a.shot_fit.to_dict(),
+        "theta_m_plateau": a.plateau,
+        "w_range": list(a.w_range),
+        "attenuation": a.law.to_dict(),
+        "base": a.base.describe(),
+        "paper": {"k": 0.034, "k_err": 0.013, "theta_m_plateau_deg": 68.4,
+                  "note": "the paper's +/- 0.013 also folds in theta_m's uncertainty"},
+    })
+
+
+def _png_b64(fig_paths) -> str:
+    png = next(p for p in fig_paths if p.suffix == ".png")
+    return base64.b64encode(png.read_bytes()).decode("ascii")
+
+
+def _table(df: pd.DataFrame, floatfmt="{:.4g}") -> str:
+    return df.to_html(index=False, escape=True, border=0, classes="t",
+                      float_format=lambda x: floatfmt.format(x), na_rep="")
+
+
+def _csv(df: pd.DataFrame) -> str:
+    buf = io.StringIO()
+    df.to_csv(buf, index=False, float_format="%.10g")
+    return buf.getvalue()
+
+
+_CSS = """
+body{font-family:-apple-system,Segoe UI,Helvetica,Arial,sans-serif;max-width:1100px;margin:2em auto;
+padding:0 1em;color:#222;line-height:1.45}
+h1{font-size:1.6em;margin-bottom:.2em} h2{border-bottom:1px solid #ccc;padding-bottom:.2em;margin-top:1.6em}
+table.t{border-collapse:collapse;font-size:.85em;margin:.5em 0}
+table.t th,table.t td{border:1px solid #ddd;padding:3px 8px;text-align:right}
+table.t th{background:#f3f3f3} .fig{display:flex;flex-wrap:wrap;gap:1em}
+.fig figure{margin:0;flex:1 1 480px} .fig img{width:100%;border:1px solid #eee}
+figcaption{font-size:.85em;color:#444} .warn{background:#fff6e0;border-left:4px solid #e0a000;padding:.4em .8em}
+.ok{background:#eef8ee;border-left:4px solid #3a3;padding:.4em .8em} code{background:#f4f4f4;padding:0 3px}
+.big{font-size:1.15em}
+"""
+
+
+def write_report(a: Analysis, out_dir, *, title: str | None = None, command: str = "") -> dict:
+    """Write the report of an analysis into ``out_dir``; return the paths written."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    ing = a.ingest
+    setup = ing.campaign.setup
+    g = setup.gravity_mps2
+    paths = {}
+    # figures
+    f1 = save_figure(theta_w_diagram(a.conditions, a.theta_m_tbl), out / "phase_theta_W")
+    plateau_shots = ing.shots[(ing.shots["W"] >= a.w_range[0] - 1e-12)
+                              & (ing.shots["W"] <= a.w_range[1] + 1e-12)]
+    f2 = save_figure(alpha_theta_diagram(plateau_shots, a.plateau["mean_deg"], k_att=a.k_linear,
+                                         k_shots=a.shot_fit, g=g, w_range=a.w_range),
+                     out / "phase_alpha_theta")
+    examples = [(rid, ex.trace, ex.result, ex.outcome) for rid, ex in ing.examples.items()]
+    f3 = save_figure(waveform_figure(examples), out / "waveforms") if examples else None
+    # tables
+    budget = pd.DataFrame([{"input": n, "share_of_variance": v, "dk_dx": a.k_linear.partials.get(n)}
+                           for n, v in a.k_linear.budget.items()])
+    k_table = pd.DataFrame([
+        {"estimate": "attenuation law, linear propagation", "k": a.k_linear.k,
+         "k_err": a.k_linear.k_err, "k_low": a.k_linear.k_low, "k_high": a.k_linear.k_high},
+        {"estimate": f"attenuation law, Monte Carlo ({a.k_mc.n_draws} draws, median)",
+         "k": a.k_mc.k, "k_err": a.k_mc.k_err, "k_low": a.k_mc.k_low, "k_high": a.k_mc.k_high},
+        {"estimate": f"fitted from {a.shot_fit.n} shots ({a.shot_fit.status})",
+         "k": a.shot_fit.k, "k_err": a.shot_fit.k_err, "k_low": a.shot_fit.k_low,
+         "k_high": a.shot_fit.k_high},
+        {"estimate": "paper (Takizawa et al.)", "k": 0.034, "k_err": 0.013, "k_low": 0.021,
+         "k_high": 0.047},
+    ])
+    tables = {"shots.csv": ing.shots, "manifest.csv": ing.manifest,
+              "theta_m_table.csv": a.theta_m_tbl, "conditions.csv": a.conditions,
+              "k_budget.csv": budget, "k_table.csv": k_table}
+    for name, df in tables.items():
+        atomic_write_text(out / name, _csv(df))
+        paths[name] = out / name
+    summary = k_summary(a)
+    summary["versions"] = versions()
+    atomic_write_text(out / "k.json", json.dumps(summary, indent=2, allow_nan=False) + "\n")
+    paths["k.json"] = out / "k.json"
+
+    rejected = ing.manifest[ing.manifest["status"] == "rejected"]
+    flagged = ing.shots[ing.shots["flags"].fillna("") != ""]
+    fit = a.shot_fit
+    fit_box = "ok" if fit.status == "fit" else "warn"
+    fit_text = html.escape(fit.message)
+    if fit.status == "fit":
+        fit_text += (f". k = {fit.k:.4f} (68 % interval {fit.k_low:.4f} - {fit.k_high:.4f}), "
+                     f"threshold scatter s = {fit.s_mps2:.3g} +/- {fit.s_err_mps2:.2g} m/s2, "
+                     f"misclassified {fit.misclassification_rate:.1%} of {fit.n} shots.")
+    elif fit.status == "separated":
+        fit_text += f". Misclassified: {fit.misclassification_rate:.1%}."
+    agree = ""
+    if fit.status == "fit" and np.isfinite(fit.k):
+        d = abs(np.log(fit.k) - np.log(a.k_linear.k))
+        sig = np.hypot(np.log(fit.k_high / fit.k), a.k_linear.k_err / a.k_linear.k)
+        agree = (f"<p>Shots against attenuation law: |ln k_shots - ln k_att| = {d:.3f}, "
+                 f"{d / sig:.1f} combined sigma.</p>")
+    notes = "".join(f"<p class='warn'>{html.escape(n)}</p>" for n in a.notes)
+    hashes = pd.DataFrame([{"file": k, "sha256": v} for k, v in ing.campaign.hashes.items()])
+    params = pd.DataFrame([{"parameter": k, "value": str(v)}
+                           for k, v in vars(ing.params).items()])
+    vers = pd.DataFrame([{"package": k, "version": v} for k, v in versions().items()])
+    flag_rows = "".join(f"<li><code>{k}</code>: {html.escape(v)}</li>"
+                        for k, v in FLAG_DESCRIPTIONS.items())
+    setup_tbl = pd.DataFrame([
+        ("grain diameter d_g [mm]", setup.grain_diameter_m * 1e3),
+        ("layer thickness Z [mm]", setup.layer_thickness_m * 1e3),
+        ("Z / d_g [-]", a.k_linear.z_tilde),
+        ("base", a.base.describe()),
+        ("projectile D [mm], mass [g]", f"{setup.projectile_diameter_m * 1e3:g}, "
+                                         f"{setup.projectile_mass_kg * 1e3:g}"),
+        ("impact speed V [m/s]", f"{setup.impact_speed_mps:g} +/- {setup.impact_speed_err_mps:g}"),
+        ("g [m/s2]", g), ("sampling rate [Hz]", setup.sampling_rate_hz),
+    ], columns=["quantity", "value"])
+    title = title or f"labkit report: {setup.name}"
+    waves = (f"<figure><img src='data:image/png;base64,{_png_b64(f3)}' alt='example waveforms'>"
+             "<figcaption>Example shots (the paper's Fig. 2b): green band, baseline window; "
+             "orange line, detected onset; red triangle, alpha_peak.</figcaption></figure>"
+             if f3 else "<p>No waveform was accepted.</p>")
+    n_acc = int((ing.manifest["kind"] == "waveform").sum() - len(rejected[rejected.kind == "waveform"]))
+    body = f"""<!doctype html><html lang="en"><head><meta charset="utf-8">
+<title>{html.escape(title)}</title><style>{_CSS}</style></head><body>
+<h1>{html.escape(title)}</h1>
+<p>Campaign <code>{html.escape(str(ing.campaign.root))}</code>. {len(ing.shots)} shots reduced,
+{n_acc} waveforms accepted, {len(rejected)} inputs rejected. Generated
+{datetime.now(timezone.utc).strftime('%Y-%m-%d %H:%M UTC')} by labkit {__version__}.</p>
+<p class="big">k from the attenuation law: <b>{a.k_linear.k:.4f} +/- {a.k_linear.k_err:.4f}</b>
+(linear); Monte Carlo median {a.k_mc.k:.4f}, 68 % interval [{a.k_mc.k_low:.4f}, {a.k_mc.k_high:.4f}].
+theta_m plateau ({a.w_range[0]:g} &le; W &le; {a.w_range[1]:g}):
+<b>{a.plateau['mean_deg']:.2f} +/- {a.plateau['sem_deg']:.2f} deg</b> (n = {a.plateau['n']}).</p>
+{notes}
+<h2>Phase diagrams</h2>
+<div class="fig">
+<figure><img src="data:image/png;base64,{_png_b64(f1)}" alt="theta-W phase diagram">
+<figcaption>Outcome of each condition in theta-W space (the paper's Fig. 2a): circles crater,
+crosses collapse, triangles coexistence (both outcomes among its shots); marker size grows with
+the number of shots. Diamonds: theta_m(W), mean +/- standard error.</figcaption></figure>
+<figure><img src="data:image/png;base64,{_png_b64(f2)}" alt="alpha_peak-theta phase diagram">
+<figcaption>alpha_peak against theta for {a.w_range[0]:g} &le; W &le; {a.w_range[1]:g} (the
+paper's Fig. 2c). Black: block-model boundary with k = 1; red: k from the attenuation law with
+its 68 % band (dotted); blue dashed: k fitted from these shots; vertical dashed: the plateau
+theta_m. Above a boundary the model predicts collapse.</figcaption></figure>
+</div>
+<h2>Example waveforms</h2><div class="fig">{waves}</div>
+<h2>Calibrated collapse model: k</h2>
+{_table(k_table)}
+<p>k = mean of exp(-beta r~^2) over the base with beta = beta0 Z~^-gamma2 at Z~ =
+{a.k_linear.z_tilde:.4g} (beta = {a.k_linear.beta:.4g}); alpha0 and gamma1 cancel out.
+Attenuation parameters: {html.escape(a.law.source)}.</p>
+<h3>Error budget (linear propagation)</h3>
+{_table(budget)}
+<p>Shares of var(k) from each input (dk/dx_i sigma_i)^2 / var(k); "correlations" is the share of
+the cross terms. The paper quotes +/- 0.013: it also folds in theta_m's uncertainty, which here
+enters the boundary, not k.</p>
+<h3>k from the shots alone</h3>
+<p class="{fit_box}">{fit_text}</p>{agree}
+<p>Model: P(collapse) = Phi((k alpha_peak - g (cos theta - sin theta / tan theta_m)) / s),
+theta_m = {fit.theta_m_deg:.2f} deg, fitted by maximum likelihood (lmfit, covariance from the
+Hessian); the 68 % interval of k is exp(ln k +/- sigma).</p>
+<h2>theta_m(W)</h2>
+{_table(a.theta_m_tbl)}
+<p>Between measured W, theta_m is interpolated linearly; beyond them it is held constant.</p>
+<h2>Rejected inputs</h2>
+{_table(rejected) if len(rejected) else "<p class='ok'>None: every input was accepted.</p>"}
+<h2>Flagged shots</h2>
+<ul>{flag_rows}</ul>
+{_table(flagged[["run_id", "waveform", "flags", "snr", "alpha_peak_mps2"]]) if len(flagged) else "<p>None.</p>"}
+<h2>Provenance</h2>
+<p>Command: <code>{html.escape(command or " ".join(sys.argv))}</code></p>
+{_table(setup_tbl)}
+<h3>Input files (SHA-256; every waveform's hash is in shots.csv)</h3>{_table(hashes)}
+<h3>Reduction parameters</h3>{_table(params)}
+<h3>Versions</h3>{_table(vers)}
+<h2>Files</h2><p>{" ".join(f"<code>{n}</code>" for n in list(tables) + ["k.json"])}, figures as PNG
+and SVG.</p>
+<h2>Cite</h2><p>S. Takizawa, H. Niiya, T. Tanabe, H. Nishimori, H. Katsuragi, "Impact-induced
+collapse of an inclined wet granular layer".</p>
+</body></html>
+"""
+    atomic_write_text(out / "index.html", body)
+    paths["index.html"] = out / "index.html"
+    for p in f1 + f2 + (f3 or []):
+        paths[p.name] = p
+    return paths

@@ -1,0 +1,197 @@
+"""A batch with a corpus of malformed inputs: each rejected with its message, the rest reduced."""
+
+import json
+import shutil
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from labkit.campaign import ingest_campaign, write_ingest
+from labkit.cli import main
+from labkit.errors import InputError
+from labkit.io.campaign import read_setup
+
+
+def _good_csv(fs=5e4, n=2500, onset=6e-3, A=7.0, seed=0):
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) / fs
+    x = rng.normal(0, 6e-3, n)
+    s = t - onset
+    m = (s >= 0) & (s < 1e-3)
+    x[m] -= A * np.sin(np.pi * s[m] / 1e-3)
+    return "time_s,accel_mps2\n" + "\n".join(f"{a:.9g},{b:.9g}" for a, b in zip(t, x)) + "\n"
+
+
+BAD_WAVEFORMS = {
+    "empty.csv": ("", "empty file"),
+    "truncated.csv": (_good_csv()[:-30] + "\n0.0999,", None),  # message checked below
+    "wrong_header.csv": ("foo,bar\n1,2\n2,3\n3,4\n", "no header row"),
+    "text.csv": ("time_s,accel_mps2\n0,0\n2e-05,x1\n4e-05,0\n", "expected a number, found 'x1'"),
+    "nan.csv": ("", None),  # written by the fixture: NaN samples in the middle
+    "nonmono.csv": ("time_s,accel_mps2\n0,0\n2e-05,1\n1e-05,0\n3e-05,0\n",
+                    "time is not increasing"),
+    "rate.csv": (_good_csv(fs=2e4), "sampling rate 20000 Hz, expected 50000 Hz"),
+}
+
+
+@pytest.fixture
+def corpus(tmp_path, synth_campaign):
+    src, truth = synth_campaign
+    root = tmp_path / "camp"
+    shutil.copytree(src, root)
+    (root / "truth.json").unlink()
+    runs = pd.read_csv(root / "runs.csv", dtype=str, keep_default_na=False)
+    n_good = len(runs)
+    extra = []
+    for i, (name, (text, _)) in enumerate(BAD_WAVEFORMS.items()):
+        (root / "waveforms" / name).write_text(text)
+        extra.append({"run_id": f"BAD{i}", "W": "0.01", "theta_deg": "30", "outcome": "crater",
+                      "waveform": f"waveforms/{name}"})
+    text = _good_csv()
+    lines = text.splitlines()
+    lines[50] = lines[50].split(",")[0] + ",nan"
+    (root / "waveforms" / "nan.csv").write_text("\n".join(lines) + "\n")
+    (root / "waveforms" / "fine.csv").write_text(_good_csv(seed=3))
+    extra += [
+        {"run_id": runs.run_id[0], "W": "0.01", "theta_deg": "10", "outcome": "crater",
+         "waveform": "waveforms/fine.csv"},  # duplicated run_id
+        {"run_id": "MISSING", "W": "0.01", "theta_deg": "10", "outcome": "crater",
+         "waveform": "waveforms/nowhere.csv"},
+        {"run_id": "STEEP", "W": "0.01", "theta_deg": "90", "outcome": "crater",
+         "waveform": "waveforms/fine.csv"},
+        {"run_id": "DRYER", "W": "-0.001", "theta_deg": "10", "outcome": "crater",
+         "waveform": "waveforms/fine.csv"},
+        {"run_id": "WORD", "W": "0.01", "theta_deg": "10", "outcome": "slumped",
+         "waveform": "waveforms/fine.csv"},
+        {"run_id": "OK1", "W": "0.01", "theta_deg": "12.5", "outcome": "crater",
+         "waveform": "waveforms/fine.csv"},
+    ]
+    allruns = pd.concat([runs, pd.DataFrame(extra)], ignore_index=True).fillna("")
+    allruns.to_csv(root / "runs.csv", index=False)
+    (root / "waveforms" / "stray.txt").write_text("nobody refers to me")
+    return root, n_good, runs.run_id[0]
+
+
+def test_every_malformed_input_is_rejected_with_its_reason(corpus, tmp_path):
+    root, n_good, dup_id = corpus
+    res = ingest_campaign(root, progress=False)
+    m = res.manifest
+    rej = m[m.status == "rejected"]
+    by_run = {r.run_id: r.reason for r in rej.itertuples() if r.run_id}
+    for i, (name, (_, msg)) in enumerate(BAD_WAVEFORMS.items()):
+        reason = by_run[f"BAD{i}"]
+        assert name in reason
+        if msg:
+            assert msg in reason, reason
+    assert "truncated" in by_run["BAD1"]
+    assert "non-finite" in by_run["BAD4"]
+    assert "nowhere.csv" in by_run["MISSING"] and "file not found" in by_run["MISSING"]
+    sheet = {r.line: r.reason for r in rej.itertuples() if r.kind == "run"}
+    reasons = " | ".join(sheet.values())
+    assert f"duplicated value '{dup_id}'" in reasons
+    assert "field 'theta_deg': expected < 90" in reasons
+    assert "field 'W': expected >= 0" in reasons
+    assert "field 'outcome': expected one of ['crater', 'collapse'], found 'slumped'" in reasons
+    assert all("runs.csv, line" in r for r in sheet.values())
+    # the good ones are all reduced: the synthetic shots except the duplicated id, plus OK1
+    assert set(res.shots.run_id) >= {"OK1"}
+    assert len(res.shots) == n_good - 1 + 1
+    assert dup_id not in set(res.shots.run_id)
+    # nothing dropped silently: each run-sheet row is accepted (in shots) or in the manifest
+    n_rows = len(pd.read_csv(root / "runs.csv"))
+    n_sheet_rejected = len(sheet)
+    n_wave_rejected = int(((rej.kind == "waveform")).sum())
+    assert len(res.shots) + n_sheet_rejected + n_wave_rejected == n_rows
+    assert "waveforms/stray.txt" in set(m[m.status == "ignored"].input)
+    # outputs
+    out = tmp_path / "out"
+    paths = write_ingest(res, out)
+    shots = pd.read_csv(paths["shots"])
+    assert len(shots) == len(res.shots)
+    assert not list(out.glob(".*tmp"))
+
+
+def test_cli_ingest_exit_status_and_messages(corpus, tmp_path, capsys):
+    root, _, _ = corpus
+    rc = main(["ingest", str(root), "--out", str(tmp_path / "o"), "--quiet"])
+    assert rc == 1
+    err = capsys.readouterr().err
+    assert "rejected:" in err and "Traceback" not in err
+    manifest = pd.read_csv(tmp_path / "o" / "manifest.csv")
+    assert (manifest.status == "rejected").sum() >= 12
+
+
+def test_cli_ingest_clean_campaign_exits_0(synth_campaign, tmp_path):
+    root, truth = synth_campaign
+    assert main(["ingest", str(root), "--out", str(tmp_path / "o"), "--quiet"]) == 0
+
+
+def test_alpha_peak_recovered_for_every_synthetic_shot(synth_campaign):
+    root, truth = synth_campaign
+    res = ingest_campaign(root, progress=False)
+    t = pd.DataFrame(truth["shots"]).set_index("run_id")
+    s = res.shots.set_index("run_id")
+    assert set(s.index) == set(t.index)
+    err = (s.alpha_peak_mps2 - t.alpha_peak_true_mps2).abs()
+    assert (err <= 4 * s.noise_rms_mps2).all(), err.max()
+    assert ((s.onset_s - t.onset_true_s).abs() < 1e-4).all()
+    assert set(t.format) == {"canonical", "picoscope", "daq_tab", "mseed"}
+
+
+def _write(root, toml=None, runs=None, theta=None):
+    root.mkdir(parents=True, exist_ok=True)
+    if toml is not None:
+        (root / "campaign.toml").write_text(toml)
+    if runs is not None:
+        (root / "runs.csv").write_text(runs)
+    if theta is not None:
+        (root / "theta_m.csv").write_text(theta)
+
+
+GOOD_TOML = """[setup]
+grain_diameter_mm = 0.4
+container_width_mm = 98
+container_length_mm = 148
+layer_thickness_mm = 28
+projectile_diameter_mm = 6
+projectile_mass_g = 0.11
+impact_speed_mps = 32.0
+impact_speed_err_mps = 0.6
+[accelerometer]
+sampling_rate_hz = 50000
+"""
+
+
+@pytest.mark.parametrize("toml,runs,msg", [
+    (GOOD_TOML.replace("grain_diameter_mm = 0.4\n", ""), "run_id\n", "'grain_diameter_mm' is a required property"),
+    (GOOD_TOML.replace("sampling_rate_hz = 50000", 'sampling_rate_hz = 50000\nunit = "mV"'),
+     "run_id\n", "sensitivity_mV_per_mps2"),
+    (GOOD_TOML + "colour = 3\n", "run_id\n", "unknown key"),
+    ("[setup\n", "run_id\n", "not valid TOML"),
+    (GOOD_TOML, "run_id,W,theta\nA,0,1\n", "missing required column(s) ['theta_deg', 'outcome', 'waveform']"),
+    (GOOD_TOML, "", "empty file"),
+])
+def test_unreadable_campaign_is_exit_2_with_message(tmp_path, capsys, toml, runs, msg):
+    root = tmp_path / "c"
+    _write(root, toml, runs, "W,theta_m_deg\n0.01,68\n")
+    rc = main(["ingest", str(root), "--out", str(tmp_path / "o")])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert msg in err and "Traceback" not in err
+
+
+def test_setup_is_converted_to_si(tmp_path):
+    _write(tmp_path, GOOD_TOML)
+    s, _ = read_setup(tmp_path / "campaign.toml")
+    assert s.grain_diameter_m == pytest.approx(4e-4)
+    assert s.projectile_mass_kg == pytest.approx(1.1e-4)
+    assert s.gravity_mps2 == pytest.approx(9.80665)
+    with pytest.raises(InputError, match="missing"):
+        read_setup(tmp_path / "nope.toml")
+
+
+def test_manifest_json_free_of_nan(corpus, tmp_path):
+    root, _, _ = corpus
+    res = ingest_campaign(root, progress=False)
+    json.dumps(res.manifest.to_dict(orient="records"))

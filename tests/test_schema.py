@@ -1,0 +1,54 @@
+"""The raw-data schemas: shipped in the package, enforced, and readable as data."""
+
+import subprocess
+import sys
+import zipfile
+
+import pytest
+
+import raw_data_schema
+from raw_data_schema import load_schema, validate_document, validate_table
+
+
+@pytest.mark.parametrize("name", raw_data_schema.SCHEMA_NAMES)
+def test_every_schema_loads(name):
+    assert isinstance(load_schema(name), dict)
+
+
+def test_campaign_schema_rules():
+    doc = {"setup": {"grain_diameter_mm": -1}, "accelerometer": {"sampling_rate_hz": 5e4}}
+    v = validate_document(doc, "campaign", "c.toml")
+    text = " | ".join(str(x) for x in v)
+    assert "setup.grain_diameter_mm" in text and "container_width_mm" in text
+
+
+def test_table_rules_and_line_numbers():
+    header = ["run_id", "W", "theta_deg", "outcome", "waveform"]
+    rows = [["a", "0.01", "30", "crater", "a.csv"], ["b", "x", "30", "crater", "b.csv"],
+            ["a", "0.01", "95", "crater", "c.csv"], ["d", "0.01", "30", "", "d.csv"]]
+    recs, row_v, table_v = validate_table(header, rows, "runs", "runs.csv")
+    assert table_v == []
+    assert recs == []  # a: duplicated; b: W text; the third: theta and duplicate; d: outcome
+    msgs = {(v.line, v.field): v.message for v in row_v}
+    assert msgs[(3, "W")] == "expected a number, found 'x'"
+    assert msgs[(4, "theta_deg")].startswith("expected < 90")
+    assert "duplicated value 'a'" in msgs[(2, "run_id")]
+    assert msgs[(5, "outcome")] == "a value is required"
+
+
+def test_unknown_and_missing_columns():
+    _, _, tv = validate_table(["run_id", "W", "colour"], [["a", "0", "red"]], "runs", "r.csv")
+    text = " ".join(v.message for v in tv)
+    assert "missing required column(s)" in text and "unknown column(s) ['colour']" in text
+
+
+@pytest.mark.slow
+def test_schemas_ship_inside_the_wheel(tmp_path):
+    """A non-editable install must find them: they are package data of raw_data_schema."""
+    root = __import__("pathlib").Path(__file__).resolve().parents[1]
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps",
+                    "-q", "-w", str(tmp_path), str(root)], check=True)
+    wheel = next(tmp_path.glob("labkit-*.whl"))
+    names = zipfile.ZipFile(wheel).namelist()
+    for n in raw_data_schema.SCHEMA_NAMES:
+        assert f"raw_data_schema/{n}.schema.json" in names
