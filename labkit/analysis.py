@@ -12,8 +12,17 @@ import pandas as pd
 
 from .attenuation import PAPER_ATTENUATION, AttenuationLaw
 from .campaign import IngestResult, fit_mask, ingest_campaign
-from .model import (PAPER_PLATEAU_W, Base, KEstimate, ShotFit, fit_k_from_shots,
-                    k_from_attenuation, theta_m_at, theta_m_plateau, theta_m_table)
+from .model import (
+    PAPER_PLATEAU_W,
+    Base,
+    KEstimate,
+    ShotFit,
+    fit_k_from_shots,
+    k_from_attenuation,
+    theta_m_at,
+    theta_m_plateau,
+    theta_m_table,
+)
 
 __all__ = ["Analysis", "conditions_table", "analyse_campaign", "analyse_ingest"]
 
@@ -70,7 +79,8 @@ def analyse_ingest(ing: IngestResult, *, law: AttenuationLaw | None = None,
     seed : int
         Monte Carlo seed.
     theta_m_mode : {'plateau', 'interpolated'}
-        theta_m in the shot fit: the plateau mean (the paper) or theta_m(W) interpolated.
+        theta_m in the shot fit: the plateau mean (the paper), fitted as a nuisance parameter
+        constrained by its standard error, or theta_m(W) interpolated (taken as exact).
     """
     law = law or PAPER_ATTENUATION
     setup = ing.campaign.setup
@@ -89,15 +99,17 @@ def analyse_ingest(ing: IngestResult, *, law: AttenuationLaw | None = None,
     if len(usable) < len(sel):
         notes.append(f"{len(sel) - len(usable)} clipped shot(s) left out of the k fit "
                      "(their alpha_peak is a lower bound)")
+    tm_err = None
     if theta_m_mode == "plateau":
         tm = plateau["mean_deg"]
+        tm_err = plateau["sem_deg"]
     elif theta_m_mode == "interpolated":
         tm = theta_m_at(usable["W"].to_numpy(), tm_tbl)[0]
     else:
         raise ValueError("theta_m_mode: expected 'plateau' or 'interpolated'")
     fit = fit_k_from_shots(usable["alpha_peak_mps2"].to_numpy(), usable["theta_deg"].to_numpy(),
                            (usable["outcome"] == "collapse").to_numpy(), tm,
-                           setup.gravity_mps2)
+                           setup.gravity_mps2, theta_m_err_deg=tm_err)
     if (ing.theta_m["W"] == 0).any() or (shots["W"] == 0).any():
         notes.append("W = 0 (dry): a dry pile flows at its surface when tilted past its "
                      "angle of repose instead of slipping as a block, so the block model and "

@@ -8,6 +8,9 @@ manifest, accepted, rejected (with the reason) or ignored.
 from __future__ import annotations
 
 import io
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -17,13 +20,19 @@ from tqdm.auto import tqdm
 
 from .atomic import atomic_write_text
 from .errors import InputError, LabkitError
-from .io.campaign import (CAMPAIGN_FILE, RUNS_FILE, THETA_M_FILE, Campaign, load_campaign,
-                          sha256_file)
+from .io.campaign import (
+    CAMPAIGN_FILE,
+    RUNS_FILE,
+    THETA_M_FILE,
+    Campaign,
+    load_campaign,
+    sha256_file,
+)
 from .io.waveform import read_waveform
 from .reduce import ReductionParams, params_from_setup, reduce_trace
 
 __all__ = ["IngestResult", "ingest_campaign", "write_ingest", "SHOT_COLUMNS",
-           "MANIFEST_COLUMNS", "FATAL_FLAGS"]
+           "MANIFEST_COLUMNS", "PARALLEL_MIN_SHOTS"]
 
 SHOT_COLUMNS = ["run_id", "W", "theta_deg", "outcome", "waveform", "thickness_mm", "date",
                 "notes", "alpha_peak_mps2", "t_peak_s", "onset_s", "baseline_mps2",
@@ -31,8 +40,8 @@ SHOT_COLUMNS = ["run_id", "W", "theta_deg", "outcome", "waveform", "thickness_mm
                 "format", "sha256"]
 MANIFEST_COLUMNS = ["input", "kind", "run_id", "line", "status", "reason"]
 
-#: Flags that keep a shot out of fits by default (it stays in shots.csv, flagged).
-FATAL_FLAGS: frozenset = frozenset()
+#: Batches with fewer shots are reduced in this process (starting workers costs ~0.1 s).
+PARALLEL_MIN_SHOTS = 64
 
 
 @dataclass
@@ -57,7 +66,7 @@ def _manifest_row(input_, kind, status, reason="", run_id="", line=None):
 
 
 def ingest_campaign(root, *, reduction: dict | None = None, progress: bool = True,
-                    keep_examples: int = 0) -> IngestResult:
+                    keep_examples: int = 0, workers: int | None = None) -> IngestResult:
     """Read, check and reduce every shot of the campaign folder ``root``.
 
     Parameters
@@ -72,6 +81,9 @@ def ingest_campaign(root, *, reduction: dict | None = None, progress: bool = Tru
     keep_examples : int
         Keep this many (Trace, PeakResult) pairs in ``examples`` for figures, chosen to cover
         both outcomes.
+    workers : int, optional
+        Processes reducing shots in parallel (default: one per core); batches smaller than
+        :data:`PARALLEL_MIN_SHOTS` run in this process. Results do not depend on it.
 
     Returns
     -------
@@ -110,60 +122,36 @@ def ingest_campaign(root, *, reduction: dict | None = None, progress: bool = Tru
         manifest.append(_manifest_row(f"{THETA_M_FILE}:{v.line}", "theta_m", "rejected",
                                       str(v), line=v.line))
 
+    tasks = [(str(root), run._asdict(), setup, params) for run in
+             camp.runs.itertuples(index=False)]
+    referenced = {os.path.abspath(root / t[1]["waveform"]) for t in tasks}
+    n_workers = _n_workers(workers, len(tasks))
+    bar = tqdm(total=len(tasks), desc="ingest", unit="shot", disable=not progress, leave=False)
     rows = []
-    examples: dict = {}
-    referenced = set()
-    it = camp.runs.itertuples(index=False)
-    bar = tqdm(it, total=len(camp.runs), desc="ingest", unit="shot", disable=not progress,
-               leave=False)
-    rate = setup.sampling_rate_hz
-    for run in bar:
-        rel = Path(run.waveform)
-        path = (root / rel)
-        referenced.add(path.resolve())
-        try:
-            st = read_waveform(path, accel_unit=setup.accel_unit, time_unit=setup.time_unit,
-                               sensitivity_mV_per_mps2=setup.sensitivity_mV_per_mps2)
-            if len(st) != 1:
-                raise InputError(path, f"holds {len(st)} traces; expected one per shot")
-            tr = st[0]
-            fs = tr.stats.sampling_rate
-            if abs(fs - rate) > setup.sampling_rate_rtol * rate:
-                raise InputError(path, f"sampling rate {fs:.6g} Hz, expected {rate:.6g} Hz "
-                                 "(campaign.toml accelerometer.sampling_rate_hz)")
-            res = reduce_trace(tr, params)
-        except LabkitError as exc:
-            msg = str(exc)
-            if not msg.startswith(str(path)):
-                msg = f"{path}: {msg}"
-            manifest.append(_manifest_row(rel, "waveform", "rejected", msg, run.run_id,
-                                          run.line))
-            continue
-        thickness = run.thickness_mm if run.thickness_mm is not None and \
-            not pd.isna(run.thickness_mm) else setup.layer_thickness_m * 1e3
-        rows.append({
-            "run_id": run.run_id, "W": run.W, "theta_deg": run.theta_deg,
-            "outcome": run.outcome, "waveform": str(rel), "thickness_mm": thickness,
-            "date": run.date or "", "notes": run.notes or "",
-            "alpha_peak_mps2": res.alpha_peak_mps2, "t_peak_s": res.t_peak_s,
-            "onset_s": res.onset_s, "baseline_mps2": res.baseline_mps2,
-            "noise_rms_mps2": res.noise_rms_mps2, "snr": res.snr,
-            "polarity": "negative" if res.polarity < 0 else "positive",
-            "flags": ";".join(res.flags), "sampling_rate_hz": fs, "n_samples": tr.stats.npts,
-            "format": tr.stats.labkit.format, "sha256": sha256_file(path),
-        })
-        manifest.append(_manifest_row(rel, "waveform", "accepted",
-                                      ("flags: " + ", ".join(res.flags)) if res.flags else "",
-                                      run.run_id, run.line))
-        if len(examples) < keep_examples:
-            have = {r.outcome for r in examples.values()} if examples else set()
-            if run.outcome not in have or len(examples) < keep_examples - 1:
-                examples[run.run_id] = _Example(tr, res, run.outcome)
+    if n_workers > 1:
+        ctx = multiprocessing.get_context("fork" if "fork" in
+                                          multiprocessing.get_all_start_methods() else None)
+        with ProcessPoolExecutor(n_workers, mp_context=ctx) as ex:
+            results = []
+            for r in ex.map(_reduce_one, tasks, chunksize=max(1, len(tasks) // (8 * n_workers))):
+                results.append(r)
+                bar.update()
+    else:
+        results = []
+        for t in tasks:
+            results.append(_reduce_one(t))
+            bar.update()
     bar.close()
+    for row, mrow in results:
+        if row is not None:
+            rows.append(row)
+        manifest.append(mrow)
+    examples = _pick_examples(root, rows, setup, params, keep_examples)
     # files in the folder that nobody refers to
-    known = {(root / n).resolve() for n in (CAMPAIGN_FILE, RUNS_FILE, THETA_M_FILE)}
+    known = {os.path.abspath(root / n) for n in (CAMPAIGN_FILE, RUNS_FILE, THETA_M_FILE)}
     for p in sorted(root.rglob("*")):
-        if p.is_file() and p.resolve() not in referenced and p.resolve() not in known \
+        ap = os.path.abspath(p)
+        if p.is_file() and ap not in referenced and ap not in known \
                 and not p.name.startswith("."):
             manifest.append(_manifest_row(p.relative_to(root), "file", "ignored",
                                           "not referenced by runs.csv"))
@@ -171,6 +159,78 @@ def ingest_campaign(root, *, reduction: dict | None = None, progress: bool = Tru
     theta_m = camp.theta_m[["W", "theta_m_deg"]].copy()
     return IngestResult(camp, shots, pd.DataFrame(manifest, columns=MANIFEST_COLUMNS),
                         theta_m, params, examples)
+
+
+def _n_workers(workers: int | None, n_tasks: int) -> int:
+    """Processes for a batch: serial for small batches, where starting workers costs more."""
+    if workers is None:
+        workers = os.cpu_count() or 1
+    return 1 if n_tasks < PARALLEL_MIN_SHOTS else max(1, min(workers, n_tasks))
+
+
+def _read_one(root: Path, rel: str, setup):
+    path = root / rel
+    st = read_waveform(path, accel_unit=setup.accel_unit, time_unit=setup.time_unit,
+                       sensitivity_mV_per_mps2=setup.sensitivity_mV_per_mps2)
+    if len(st) != 1:
+        raise InputError(path, f"holds {len(st)} traces; expected one per shot")
+    tr = st[0]
+    fs = tr.stats.sampling_rate
+    rate = setup.sampling_rate_hz
+    if abs(fs - rate) > setup.sampling_rate_rtol * rate:
+        raise InputError(path, f"sampling rate {fs:.6g} Hz, expected {rate:.6g} Hz "
+                         "(campaign.toml accelerometer.sampling_rate_hz)")
+    return path, tr
+
+
+def _reduce_one(task):
+    """Read, check and reduce one run-sheet row: (shot row or None, manifest row)."""
+    root, run, setup, params = task
+    root = Path(root)
+    rel = Path(run["waveform"])
+    try:
+        path, tr = _read_one(root, run["waveform"], setup)
+        res = reduce_trace(tr, params)
+    except LabkitError as exc:
+        msg = str(exc)
+        path = root / rel
+        if not msg.startswith(str(path)):
+            msg = f"{path}: {msg}"
+        return None, _manifest_row(rel, "waveform", "rejected", msg, run["run_id"],
+                                   run["line"])
+    th = run.get("thickness_mm")
+    thickness = th if th is not None and not pd.isna(th) else setup.layer_thickness_m * 1e3
+    row = {
+        "run_id": run["run_id"], "W": run["W"], "theta_deg": run["theta_deg"],
+        "outcome": run["outcome"], "waveform": str(rel), "thickness_mm": thickness,
+        "date": run.get("date") or "", "notes": run.get("notes") or "",
+        "alpha_peak_mps2": res.alpha_peak_mps2, "t_peak_s": res.t_peak_s,
+        "onset_s": res.onset_s, "baseline_mps2": res.baseline_mps2,
+        "noise_rms_mps2": res.noise_rms_mps2, "snr": res.snr,
+        "polarity": "negative" if res.polarity < 0 else "positive",
+        "flags": ";".join(res.flags), "sampling_rate_hz": tr.stats.sampling_rate,
+        "n_samples": tr.stats.npts, "format": tr.stats.labkit.format,
+        "sha256": sha256_file(path),
+    }
+    mrow = _manifest_row(rel, "waveform", "accepted",
+                         ("flags: " + ", ".join(res.flags)) if res.flags else "",
+                         run["run_id"], run["line"])
+    return row, mrow
+
+
+def _pick_examples(root, rows, setup, params, n):
+    """Up to n accepted shots for the waveform figure, both outcomes represented."""
+    if n <= 0 or not rows:
+        return {}
+    chosen = []
+    for outcome in ("collapse", "crater"):
+        chosen += [r for r in rows if r["outcome"] == outcome][: max(1, n // 2)]
+    chosen += [r for r in rows if r not in chosen]
+    examples = {}
+    for r in chosen[:n]:
+        _, tr = _read_one(root, r["waveform"], setup)
+        examples[r["run_id"]] = _Example(tr, reduce_trace(tr, params), r["outcome"])
+    return examples
 
 
 @dataclass

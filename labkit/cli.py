@@ -24,7 +24,7 @@ def _floats(text: str, n: int | None = None, sep: str = ",") -> list[float]:
     try:
         vals = [float(x) for x in text.replace("x", sep).replace("X", sep).split(sep) if x != ""]
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected numbers separated by '{sep}', got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected numbers separated by '{sep}', got {text!r}") from None
     if n is not None and len(vals) != n:
         raise argparse.ArgumentTypeError(f"expected {n} numbers, got {text!r}")
     return vals

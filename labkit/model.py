@@ -13,6 +13,7 @@ Equations cite the paper (Takizawa et al., Sec. 4):
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import asdict, dataclass, field
 
 import lmfit
@@ -518,7 +519,8 @@ def _separating_interval(alpha, margin, collapse):
 
 
 def fit_k_from_shots(alpha_peak_mps2, theta_deg, collapse, theta_m_deg,
-                     g: float = STANDARD_GRAVITY_MPS2) -> ShotFit:
+                     g: float = STANDARD_GRAVITY_MPS2,
+                     theta_m_err_deg: float | None = None) -> ShotFit:
     """Fit k (and the threshold scatter s) to labelled shots, with lmfit.
 
     Parameters
@@ -533,6 +535,12 @@ def fit_k_from_shots(alpha_peak_mps2, theta_deg, collapse, theta_m_deg,
         Maximum stable angle for each shot [deg] (the plateau value in the paper).
     g : float
         Gravitational acceleration [m/s2].
+    theta_m_err_deg : float, optional
+        Standard error of a scalar ``theta_m_deg`` [deg]. When given, theta_m is a third,
+        nuisance parameter of the fit, constrained by the Gaussian term
+        ((theta_m - theta_m_deg) / theta_m_err_deg)^2 in -2 log L, so its uncertainty is
+        propagated into k (without it the interval of k is too narrow: a 0.2 deg error on
+        theta_m moves the threshold near theta_m by ~0.04 m/s2, as much as the scatter).
 
     Returns
     -------
@@ -571,12 +579,20 @@ def fit_k_from_shots(alpha_peak_mps2, theta_deg, collapse, theta_m_deg,
                        misclassification_rate=float(np.mean(pred != y)),
                        s_mps2=0.0, k_separating=(lo, hi), theta_m_deg=tm_report)
 
+    nuisance = theta_m_err_deg is not None and np.ndim(theta_m_deg) == 0 \
+        and np.isfinite(theta_m_err_deg) and theta_m_err_deg > 0
+    tm0 = float(np.mean(tm))
+
     def residual(p):
         k = math.exp(p["log_k"].value)
         s = math.exp(p["log_s"].value)
-        z = (k * a - m) / s
+        mm = collapse_margin(th, p["theta_m"].value, g) if nuisance else m
+        z = (k * a - mm) / s
         logp = np.where(y, special.log_ndtr(z), special.log_ndtr(-z))
-        return np.sqrt(-2.0 * logp)  # sum of squares = -2 log L
+        r = np.sqrt(-2.0 * logp)  # sum of squares = -2 log L
+        if nuisance:
+            r = np.append(r, (p["theta_m"].value - tm0) / theta_m_err_deg)
+        return r
 
     # start: the k that misclassifies least, s from the spread of margins around it
     pos = m > 0
@@ -585,12 +601,16 @@ def fit_k_from_shots(alpha_peak_mps2, theta_deg, collapse, theta_m_deg,
     k_start = float(cand[int(np.argmin(errs))])
     s_start = max(float(np.std(k_start * a - m)) * 0.3, 1e-6)
     best = None
-    for s0 in (s_start, s_start * 0.1, s_start * 3):
+    for s0 in (s_start, s_start * 0.1):
         params = lmfit.Parameters()
         params.add("log_k", value=math.log(k_start), min=math.log(1e-8), max=math.log(1e3))
         params.add("log_s", value=math.log(s0), min=math.log(1e-9), max=math.log(1e3))
-        res = lmfit.minimize(residual, params, method="nelder", scale_covar=False,
-                             options={"xatol": 1e-10, "fatol": 1e-10, "maxiter": 20000})
+        params.add("theta_m", value=tm0, min=max(tm0 - 10 * (theta_m_err_deg or 1), 1e-6),
+                   max=min(tm0 + 10 * (theta_m_err_deg or 1), 90 - 1e-6), vary=nuisance)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # ill-conditioned Hessians are reported below
+            res = lmfit.minimize(residual, params, method="nelder", scale_covar=False,
+                                 options={"xatol": 1e-9, "fatol": 1e-9, "maxiter": 40000})
         if best is None or res.chisqr < best.chisqr:
             best = res
     res = best
@@ -608,13 +628,17 @@ def fit_k_from_shots(alpha_peak_mps2, theta_deg, collapse, theta_m_deg,
         sig_s = float(logs.stderr)
         corr = float(res.covar[0, 1] / (sig_k * sig_s))
         msg = "maximum-likelihood probit fit"
+        if nuisance:
+            msg += f" (theta_m a nuisance parameter, {tm0:.2f} +/- {theta_m_err_deg:.2f} deg)"
     at_bound = [p.name for p in res.params.values()
-                if np.isclose(p.value, p.min) or np.isclose(p.value, p.max)]
+                if p.vary and (np.isclose(p.value, p.min) or np.isclose(p.value, p.max))]
     if at_bound:
         msg += f"; warning: {at_bound} at a bound"
+    if nuisance:
+        tm = res.params["theta_m"].value
     pred = predicts_collapse(a, th, tm, k, g)
     return ShotFit("fit", msg, n, nc, k=k, k_err=k * sig_k, k_low=k * math.exp(-sig_k),
                    k_high=k * math.exp(sig_k), s_mps2=s, s_err_mps2=s * sig_s,
                    corr_logk_logs=corr, misclassification_rate=float(np.mean(pred != y)),
-                   loglike=float(-0.5 * res.chisqr), theta_m_deg=tm_report,
+                   loglike=float(-0.5 * res.chisqr), theta_m_deg=float(np.mean(tm)),
                    k_separating=(lo, hi))

@@ -149,10 +149,18 @@ class PeakResult:
         }
 
 
+def _median(x: np.ndarray) -> float:
+    """Median of a finite 1-D array (np.median's dispatch costs ~50 us even on short arrays)."""
+    n = len(x)
+    lo, hi = (n - 1) // 2, n // 2
+    s = np.sort(x) if n <= 4096 else np.partition(x, (lo, hi))
+    return 0.5 * (float(s[lo]) + float(s[hi]))
+
+
 def robust_noise(x: np.ndarray) -> tuple[float, float]:
     """Median and robust standard deviation (1.4826 MAD) of ``x`` [same unit as x]."""
-    med = float(np.median(x))
-    return med, float(MAD_TO_SIGMA * np.median(np.abs(x - med)))
+    med = _median(x)
+    return med, float(MAD_TO_SIGMA * _median(np.abs(x - med)))
 
 
 def detect_onset(x: np.ndarray, fs: float, params: ReductionParams = ReductionParams()) -> int:
@@ -173,7 +181,7 @@ def detect_onset(x: np.ndarray, fs: float, params: ReductionParams = ReductionPa
         When no excursion stands above the noise.
     """
     x = np.asarray(x, dtype=np.float64)
-    med, _ = robust_noise(x)
+    med = _median(x[:: max(1, len(x) // 1024)])  # rough level, from a subsample
     i_max = int(np.argmax(np.abs(x - med)))
     # robust pre-impact level from the samples before the largest excursion
     pre = x[:i_max] if i_max >= 16 else x[: max(16, len(x) // 10)]
@@ -238,6 +246,16 @@ def fit_baseline(x: np.ndarray, fs: float, i_onset: int,
     return baseline, float(np.sqrt(np.mean(resid**2))), (start, stop), float(slope), bool(short)
 
 
+def _quadratic_fit(x: np.ndarray, y: np.ndarray):
+    """Least-squares a x^2 + b x + c through (x, y), by the normal equations (small n)."""
+    x2 = x * x
+    m = np.array([[np.dot(x2, x2), np.dot(x2, x), x2.sum()],
+                  [np.dot(x2, x), x2.sum(), x.sum()],
+                  [x2.sum(), x.sum(), float(len(x))]])
+    rhs = np.array([np.dot(x2, y), np.dot(x, y), y.sum()])
+    return np.linalg.solve(m, rhs)
+
+
 def pick_peak(y: np.ndarray, i_start: int, i_stop: int, refine: bool = True,
               top_fraction: float = 0.9, max_half_width: int = 25):
     """Largest excursion of ``y`` (baseline removed) in [i_start, i_stop).
@@ -264,8 +282,8 @@ def pick_peak(y: np.ndarray, i_start: int, i_stop: int, refine: bool = True,
     while hi + 1 <= min(len(y) - 1, i + max_half_width) and s * y[hi + 1] >= top:
         hi += 1
     if hi - lo + 1 >= 5:
-        xs = np.arange(lo, hi + 1, dtype=np.float64) - i
-        a, b, c = np.polyfit(xs, s * y[lo:hi + 1], 2)
+        a, b, c = _quadratic_fit(np.arange(lo - i, hi - i + 1, dtype=np.float64),
+                                 s * y[lo:hi + 1])
         if a < 0:
             xv = -b / (2.0 * a)
             if lo - i <= xv <= hi - i:
@@ -383,14 +401,14 @@ def reduce_trace(tr, params: ReductionParams = ReductionParams()) -> PeakResult:
     labkit_stats = getattr(tr.stats, "labkit", None) or {}
     t0 = float(labkit_stats.get("time_origin_s", 0.0) or 0.0)
     res = reduce_samples(tr.data, tr.stats.sampling_rate, t0, params)
-    record(tr, 
+    record(tr,
         f"labkit.reduce.detect_onset(method={params.onset_method!r}, "
         f"threshold_sigma={params.onset_threshold_sigma}) -> onset_s={res.onset_s:.6g}")
-    record(tr, 
+    record(tr,
         f"labkit.reduce.fit_baseline(mode={params.baseline_mode!r}, "
         f"window_s=[{res.baseline_window_s[0]:.6g}, {res.baseline_window_s[1]:.6g}]) -> "
         f"baseline_mps2={res.baseline_mps2:.6g}, noise_rms_mps2={res.noise_rms_mps2:.3g}")
-    record(tr, 
+    record(tr,
         f"labkit.reduce.pick_peak(lowpass_hz={params.lowpass_hz}, refine={params.refine_peak}) "
         f"-> alpha_peak_mps2={res.alpha_peak_mps2:.6g} at t_peak_s={res.t_peak_s:.6g}, "
         f"flags={list(res.flags)}")

@@ -20,7 +20,7 @@ def _good_csv(fs=5e4, n=2500, onset=6e-3, A=7.0, seed=0):
     s = t - onset
     m = (s >= 0) & (s < 1e-3)
     x[m] -= A * np.sin(np.pi * s[m] / 1e-3)
-    return "time_s,accel_mps2\n" + "\n".join(f"{a:.9g},{b:.9g}" for a, b in zip(t, x)) + "\n"
+    return "time_s,accel_mps2\n" + "\n".join(f"{a:.9g},{b:.9g}" for a, b in zip(t, x, strict=True)) + "\n"
 
 
 BAD_WAVEFORMS = {

@@ -69,7 +69,7 @@ def test_lab_csv_variants_read_back_in_si(tmp_path, record, name, bom):
 def test_unit_from_campaign_when_header_has_none(tmp_path, record):
     t, x = record
     p = tmp_path / "nounit.csv"
-    p.write_text("time,accel\n" + "\n".join(f"{a * 1e3:.6f},{b:.9g}" for a, b in zip(t, x)))
+    p.write_text("time,accel\n" + "\n".join(f"{a * 1e3:.6f},{b:.9g}" for a, b in zip(t, x, strict=True)))
     with pytest.raises(InputError, match="time column 'time' has no unit"):
         read_lab_csv(p)
     tr = read_lab_csv(p, time_unit="ms", accel_unit="m/s^2")

@@ -11,9 +11,19 @@ from scipy import integrate
 
 from labkit.attenuation import PAPER_ATTENUATION, AttenuationLaw
 from labkit.errors import InputError
-from labkit.model import (Base, collapse_boundary, collapse_margin, fit_k_from_shots,
-                          gaussian_base_mean, k_from_attenuation, k_from_beta,
-                          predicts_collapse, theta_m_at, theta_m_plateau, theta_m_table)
+from labkit.model import (
+    Base,
+    collapse_boundary,
+    collapse_margin,
+    fit_k_from_shots,
+    gaussian_base_mean,
+    k_from_attenuation,
+    k_from_beta,
+    predicts_collapse,
+    theta_m_at,
+    theta_m_plateau,
+    theta_m_table,
+)
 
 G = 9.80665
 

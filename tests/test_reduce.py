@@ -7,9 +7,15 @@ from hypothesis import strategies as st
 from obspy import Trace
 
 from labkit.errors import ReductionError
-from labkit.reduce import (ReductionParams, clipped_samples, detect_onset, fit_baseline,
-                           pick_peak,
-                           reduce_samples, reduce_trace)
+from labkit.reduce import (
+    ReductionParams,
+    clipped_samples,
+    detect_onset,
+    fit_baseline,
+    pick_peak,
+    reduce_samples,
+    reduce_trace,
+)
 from labkit.synth import SynthConfig, synth_waveform
 
 FS = 5e4

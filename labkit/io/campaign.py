@@ -19,7 +19,7 @@ import pandas as pd
 
 import raw_data_schema
 
-from ..constants import MM_TO_M, G_TO_KG, STANDARD_GRAVITY_MPS2
+from ..constants import G_TO_KG, MM_TO_M, STANDARD_GRAVITY_MPS2
 from ..errors import InputError
 
 __all__ = ["Setup", "Campaign", "read_setup", "load_runs", "load_theta_m", "load_campaign",

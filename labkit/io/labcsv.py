@@ -32,6 +32,8 @@ __all__ = ["read_lab_csv", "write_lab_csv", "sniff_lab_csv", "CsvLayout"]
 UNIFORM_TIME_RTOL = 1e-2
 #: Lines searched for the header row.
 MAX_HEADER_LINES = 200
+#: Bytes read to find the header and the layout.
+HEAD_BYTES = 16 * 1024
 
 _TIME_NAME = re.compile(r"^(time|t)(\b|_|\s|\[|\(|$)", re.IGNORECASE)
 _ACCEL_NAME = re.compile(
@@ -106,9 +108,12 @@ class CsvLayout:
 
 
 def _decode(raw: bytes) -> tuple[str, str]:
+    enc = "utf-8-sig" if raw.startswith(b"\xef\xbb\xbf") else "utf-8"
     try:
-        return raw.decode("utf-8-sig"), "utf-8-sig"
-    except UnicodeDecodeError:
+        return raw.decode(enc, errors="strict"), enc
+    except UnicodeDecodeError as exc:
+        if exc.start >= len(raw) - 3:  # a multi-byte character cut by the partial read
+            return raw[:exc.start].decode(enc), enc
         return raw.decode("latin-1"), "latin-1"
 
 
@@ -125,12 +130,12 @@ def sniff_lab_csv(path, head: bytes | None = None) -> CsvLayout:
     path = Path(path)
     if head is None:
         with open(path, "rb") as fh:
-            head = fh.read(64 * 1024)
+            head = fh.read(HEAD_BYTES)
     if not head.strip():
         raise InputError(path, "empty file; expected a header row and data rows")
     text, encoding = _decode(head)
     lines = text.splitlines()
-    if len(head) == 64 * 1024 and lines:
+    if len(head) == HEAD_BYTES and lines:
         lines = lines[:-1]  # the last one may be cut by the read
     for i, line in enumerate(lines[:MAX_HEADER_LINES]):
         seps = ["\t", ";", ","]
@@ -220,7 +225,7 @@ def read_lab_csv(path, *, accel_unit: str | None = None, time_unit: str | None =
     """
     path = Path(path)
     with open(path, "rb") as fh:
-        head = fh.read(64 * 1024)
+        head = fh.read(HEAD_BYTES)
     layout = sniff_lab_csv(path, head)
     t_unit = layout.time_unit or time_unit
     a_unit = layout.accel_unit or accel_unit
@@ -235,10 +240,20 @@ def read_lab_csv(path, *, accel_unit: str | None = None, time_unit: str | None =
     tf = _time_factor(t_unit, path)
     af = _accel_factor(a_unit, sensitivity_mV_per_mps2, path)
     cols = sorted((layout.time_col, layout.accel_col))
+    # the header row itself is parsed by pandas (its fastest path); metadata lines above it and
+    # a units row under it are skipped by index
+    skip = list(range(layout.header_line - 1))
+    if layout.data_line > layout.header_line + 1:
+        skip += list(range(layout.header_line, layout.data_line - 1))
     try:
-        df = pd.read_csv(path, sep=layout.sep, decimal=layout.decimal, header=None,
-                         skiprows=layout.data_line - 1, usecols=cols, dtype=np.float64,
-                         encoding=layout.encoding, engine="c", skip_blank_lines=False)
+        df = pd.read_csv(path, sep=layout.sep, decimal=layout.decimal, header=0,
+                         skiprows=skip or None, usecols=cols, engine="c",
+                         encoding=layout.encoding, skip_blank_lines=False)
+        if len(df) == 0:
+            raise pd.errors.EmptyDataError
+        if not all(dt.kind in "fi" for dt in df.dtypes):
+            raise ValueError("non-numeric values")
+        arr = df.to_numpy(dtype=np.float64)
     except pd.errors.EmptyDataError:
         raise InputError(path, "no data rows under the header", row=layout.header_line) from None
     except (ValueError, pd.errors.ParserError) as exc:
@@ -253,8 +268,8 @@ def read_lab_csv(path, *, accel_unit: str | None = None, time_unit: str | None =
                                  field=name) from None
         raise InputError(path, f"cannot parse the data rows: {exc}",
                          row=layout.data_line) from None
-    t_raw = df[layout.time_col].to_numpy()
-    a_raw = df[layout.accel_col].to_numpy()
+    t_raw = arr[:, cols.index(layout.time_col)]
+    a_raw = arr[:, cols.index(layout.accel_col)]
     # trailing blank lines
     n = len(t_raw)
     while n > 0 and np.isnan(t_raw[n - 1]) and np.isnan(a_raw[n - 1]):
@@ -280,22 +295,24 @@ def read_lab_csv(path, *, accel_unit: str | None = None, time_unit: str | None =
         k = int(np.argmax(nonpos))
         raise InputError(path, f"time is not increasing: {t_raw[k + 1]!r} after {t_raw[k]!r}",
                          row=layout.data_line + k + 1, field=layout.time_name)
-    step = float(np.median(dt))
+    step = (t[-1] - t[0]) / (n - 1)  # fast check against the mean step...
     dev = np.abs(dt - step) > UNIFORM_TIME_RTOL * step
-    if dev.any():
+    if dev.any():  # ...and the culprit found against the median step
+        step = float(np.median(dt))
+        dev = np.abs(dt - step) > UNIFORM_TIME_RTOL * step
         k = int(np.argmax(dev))
         raise InputError(path, f"time is not uniformly sampled: step {dt[k]:.6g} s against the "
                          f"median step {step:.6g} s", row=layout.data_line + k + 1,
                          field=layout.time_name)
     fs = (n - 1) / (t[-1] - t[0])
-    tr = Trace(data=np.ascontiguousarray(a_raw * af, dtype=np.float64))
+    tr = Trace(data=np.ascontiguousarray(a_raw * af if af != 1.0 else a_raw, dtype=np.float64))
     tr.stats.sampling_rate = fs
     tr.stats.starttime = UTCDateTime(float(t[0]))
     tr.stats.labkit = AttribDict({
         "source": str(path), "format": "LABCSV", "time_origin_s": float(t[0]),
         "first_data_line": layout.data_line,
     })
-    record(tr, 
+    record(tr,
         f"labkit.io.labcsv.read_lab_csv(path={path.name!r}, sep={layout.sep!r}, "
         f"decimal={layout.decimal!r}, time_unit={t_unit!r}, accel_unit={a_unit!r}, "
         f"factor_to_mps2={af:.9g})")

@@ -64,7 +64,7 @@ def read_waveform(path, *, accel_unit: str | None = None, time_unit: str | None 
         tr.stats.calib = 1.0
         tr.stats.labkit = AttribDict({"source": str(path), "format": fmt,
                                       "time_origin_s": 0.0, "first_data_line": None})
-        record(tr, 
+        record(tr,
             f"labkit.io.waveform.read_waveform(path={path.name!r}, format={fmt!r}, "
             f"calib_applied={calib:.9g})")
     return st
