@@ -75,34 +75,13 @@ def theta_w_diagram(conditions: pd.DataFrame, theta_m_tbl: pd.DataFrame, ax=None
     return fig
 
 
-def alpha_theta_diagram(shots: pd.DataFrame, theta_m_deg: float, *, k_att=None, k_shots=None,
-                        g: float = STANDARD_GRAVITY_MPS2, w_range=None, ax=None):
-    """alpha_peak against theta with the block-model boundaries (paper, Fig. 2c).
-
-    Parameters
-    ----------
-    shots : DataFrame
-        Columns theta_deg, alpha_peak_mps2, outcome (already restricted to the W range).
-    theta_m_deg : float
-        The plateau theta_m [deg], drawn as a vertical line and used in the boundaries.
-    k_att : KEstimate, optional
-        k from the attenuation law: boundary with its k_low..k_high band.
-    k_shots : ShotFit, optional
-        k fitted from the shots: boundary (dashed).
-    g : float
-        Gravitational acceleration [m/s2].
-    w_range : (float, float), optional
-        For the title.
-    """
-    fig, ax = (ax.figure, ax) if ax is not None else plt.subplots(figsize=(6.4, 4.8))
+def _alpha_theta_panel(ax, shots, theta_m_deg, k_att, k_shots, g, th_range, amax, legend):
     for cls in ("crater", "collapse"):
         sel = shots[shots["outcome"] == cls]
         if len(sel):
             ax.scatter(sel["theta_deg"], sel["alpha_peak_mps2"], s=28, linewidths=1.2,
                        zorder=3, **CLASS_STYLE[cls])
-    amax = float(shots["alpha_peak_mps2"].max()) * 1.25 if len(shots) else 20.0
-    tmin = float(shots["theta_deg"].min()) - 2 if len(shots) else 0.0
-    th = np.linspace(max(0.0, tmin), theta_m_deg + 1.5, 600)
+    th = np.linspace(th_range[0], th_range[1], 800)
     ax.plot(th, collapse_boundary(th, theta_m_deg, 1.0, g), "k-", lw=1.2, label="boundary, k = 1")
     if k_att is not None:
         ax.plot(th, collapse_boundary(th, theta_m_deg, k_att.k, g), "r-", lw=1.5,
@@ -118,14 +97,50 @@ def alpha_theta_diagram(shots: pd.DataFrame, theta_m_deg: float, *, k_att=None, 
         ax.plot(th, collapse_boundary(th, theta_m_deg, k_shots.k, g), "b--", lw=1.5,
                 label=f"k {word} from shots = {k_shots.k:.3f}")
     ax.axvline(theta_m_deg, color="k", ls="--", lw=1, label=rf"$\theta_m$ = {theta_m_deg:.1f} deg")
-    ax.set_xlim(th[0], th[-1])
+    ax.set_xlim(*th_range)
     ax.set_ylim(0, amax)
     ax.set_xlabel(r"inclination $\theta$ [deg]")
     ax.set_ylabel(r"$\alpha_{peak}$ [m/s$^2$]")
-    if w_range is not None:
-        ax.set_title(rf"Block model, {w_range[0]:g} $\leq$ W $\leq$ {w_range[1]:g}")
-    ax.legend(loc="upper left", fontsize=7)
     ax.grid(alpha=0.3)
+    if legend:
+        ax.legend(loc="upper left", fontsize=7)
+
+
+def alpha_theta_diagram(shots: pd.DataFrame, theta_m_deg: float, *, k_att=None, k_shots=None,
+                        g: float = STANDARD_GRAVITY_MPS2, w_range=None, zoom_deg: float = 6.0):
+    """alpha_peak against theta with the block-model boundaries (paper, Fig. 2c).
+
+    Two panels: every shot of the W range, and a zoom on the last ``zoom_deg`` degrees below
+    theta_m, where the boundaries for k << 1 rise steeply and the outcomes change.
+
+    Parameters
+    ----------
+    shots : DataFrame
+        Columns theta_deg, alpha_peak_mps2, outcome (already restricted to the W range).
+    theta_m_deg : float
+        The plateau theta_m [deg], drawn as a vertical line and used in the boundaries.
+    k_att : KEstimate, optional
+        k from the attenuation law: boundary with its k_low..k_high band.
+    k_shots : ShotFit, optional
+        k fitted from the shots: boundary (dashed).
+    g : float
+        Gravitational acceleration [m/s2].
+    w_range : (float, float), optional
+        For the title.
+    zoom_deg : float
+        Width of the zoomed panel below theta_m [deg].
+    """
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.6))
+    amax = float(shots["alpha_peak_mps2"].max()) * 1.25 if len(shots) else 20.0
+    tmin = float(shots["theta_deg"].min()) - 2 if len(shots) else 0.0
+    _alpha_theta_panel(ax1, shots, theta_m_deg, k_att, k_shots, g,
+                       (max(0.0, tmin), theta_m_deg + 1.5), amax, legend=True)
+    _alpha_theta_panel(ax2, shots, theta_m_deg, k_att, k_shots, g,
+                       (theta_m_deg - zoom_deg, theta_m_deg + 0.5), amax, legend=False)
+    ax2.set_title(f"zoom: the last {zoom_deg:g} deg below theta_m", fontsize=9)
+    if w_range is not None:
+        ax1.set_title(rf"Block model, {w_range[0]:g} $\leq$ W $\leq$ {w_range[1]:g}")
+    fig.tight_layout()
     return fig
 
 
@@ -143,8 +158,12 @@ def waveform_figure(examples: list, max_panels: int = 4, window_ms: tuple = (-3.
     """
     examples = examples[:max_panels]
     n = max(1, len(examples))
-    fig, axes = plt.subplots(n, 1, figsize=(6.4, 2.2 * n), squeeze=False)
-    for ax, (rid, tr, res, outcome) in zip(axes[:, 0], examples, strict=False):
+    ncol = 2 if n > 1 else 1
+    nrow = (n + ncol - 1) // ncol
+    fig, axes = plt.subplots(nrow, ncol, figsize=(5.5 * ncol, 2.6 * nrow), squeeze=False)
+    for ax in axes.flat[n:]:
+        ax.set_visible(False)
+    for ax, (rid, tr, res, outcome) in zip(axes.flat, examples, strict=False):
         t0 = float(tr.stats.get("labkit", {}).get("time_origin_s", 0.0) or 0.0)
         t = t0 + np.arange(tr.stats.npts) / tr.stats.sampling_rate
         rel_ms = (t - res.onset_s) * 1e3
@@ -162,6 +181,6 @@ def waveform_figure(examples: list, max_panels: int = 4, window_ms: tuple = (-3.
         ax.set_title(f"{rid} ({outcome}), SNR {res.snr:.0f}", fontsize=9)
         ax.legend(loc="lower right", fontsize=7)
         ax.grid(alpha=0.3)
-    axes[-1, 0].set_xlabel("time from the detected onset [ms]")
+        ax.set_xlabel("time from the detected onset [ms]")
     fig.tight_layout()
     return fig

@@ -92,7 +92,7 @@ h1{font-size:1.6em;margin-bottom:.2em} h2{border-bottom:1px solid #ccc;padding-b
 table.t{border-collapse:collapse;font-size:.85em;margin:.5em 0}
 table.t th,table.t td{border:1px solid #ddd;padding:3px 8px;text-align:right}
 table.t th{background:#f3f3f3} .fig{display:flex;flex-wrap:wrap;gap:1em}
-.fig figure{margin:0;flex:1 1 480px} .fig img{width:100%;border:1px solid #eee}
+.fig figure{margin:0;flex:1 1 440px} .fig img{width:100%;border:1px solid #eee}
 figcaption{font-size:.85em;color:#444} .warn{background:#fff6e0;border-left:4px solid #e0a000;padding:.4em .8em}
 .ok{background:#eef8ee;border-left:4px solid #3a3;padding:.4em .8em} code{background:#f4f4f4;padding:0 3px}
 .big{font-size:1.15em}
@@ -117,7 +117,8 @@ def write_report(a: Analysis, out_dir, *, title: str | None = None, command: str
     examples = [(rid, ex.trace, ex.result, ex.outcome) for rid, ex in ing.examples.items()]
     f3 = save_figure(waveform_figure(examples), out / "waveforms") if examples else None
     # tables
-    budget = pd.DataFrame([{"input": n, "share_of_variance": v, "dk_dx": a.k_linear.partials.get(n)}
+    budget = pd.DataFrame([{"input": n, "share_of_variance": 0.0 if abs(v) < 1e-12 else v,
+                            "dk_dx": a.k_linear.partials.get(n)}
                            for n, v in a.k_linear.budget.items()])
     k_table = pd.DataFrame([
         {"estimate": "attenuation law, linear propagation", "k": a.k_linear.k,
@@ -198,7 +199,13 @@ theta_m plateau ({a.w_range[0]:g} &le; W &le; {a.w_range[1]:g}):
 <figcaption>Outcome of each condition in theta-W space (the paper's Fig. 2a): circles crater,
 crosses collapse, triangles coexistence (both outcomes among its shots); marker size grows with
 the number of shots. Diamonds: theta_m(W), mean +/- standard error.</figcaption></figure>
-<figure><img src="data:image/png;base64,{_png_b64(f2)}" alt="alpha_peak-theta phase diagram">
+<figure style="flex:0 1 340px"><figcaption><b>Reading the diagrams.</b> Collapse needs theta close
+to theta_m: the block model puts the boundary at alpha_peak = (g/k) sin(theta_m - theta) /
+sin(theta_m), which for k &lt;&lt; 1 rises steeply below theta_m (right panel below). With k = 1
+(black) most craters would be collapses; the attenuation law's k (red) and the k fitted from the
+shots (blue) should both separate the crosses from the circles.</figcaption></figure>
+</div><div class="fig">
+<figure style="flex:1 1 100%"><img src="data:image/png;base64,{_png_b64(f2)}" alt="alpha_peak-theta phase diagram">
 <figcaption>alpha_peak against theta for {a.w_range[0]:g} &le; W &le; {a.w_range[1]:g} (the
 paper's Fig. 2c). Black: block-model boundary with k = 1; red: k from the attenuation law with
 its 68 % band (dotted); blue dashed: k fitted from these shots; vertical dashed: the plateau
@@ -212,7 +219,8 @@ theta_m. Above a boundary the model predicts collapse.</figcaption></figure>
 Attenuation parameters: {html.escape(a.law.source)}.</p>
 <h3>Error budget (linear propagation)</h3>
 {_table(budget)}
-<p>Shares of var(k) from each input (dk/dx_i sigma_i)^2 / var(k); "correlations" is the share of
+<p>dk_dx is per unit of the input (SI: per metre for thickness_m and grain_m).
+Shares of var(k) from each input (dk/dx_i sigma_i)^2 / var(k); "correlations" is the share of
 the cross terms. The paper quotes +/- 0.013: it also folds in theta_m's uncertainty, which here
 enters the boundary, not k.</p>
 <h3>k from the shots alone</h3>
