@@ -52,3 +52,5 @@ def test_schemas_ship_inside_the_wheel(tmp_path):
     names = zipfile.ZipFile(wheel).namelist()
     for n in raw_data_schema.SCHEMA_NAMES:
         assert f"raw_data_schema/{n}.schema.json" in names
+    for mod in ("labkit/io/__init__.py", "labkit/cli.py", "dem/__init__.py"):
+        assert mod in names

@@ -1,0 +1,88 @@
+"""Contact laws as pure functions of one pair: the reference the kernels are tested against.
+
+Conventions: n is the unit vector from particle i to particle j, delta = R_i + R_j - |x_j - x_i|
+the overlap [m] (> 0 in contact), v_n = (v_j - v_i) . n the normal relative velocity [m/s]
+(< 0 approaching). The normal force on i is -f n, on j +f n, with
+
+- hooke: f = k_n delta - eta v_n, eta = c_e sqrt(m* k_n), c_e = -2 ln e / sqrt(pi^2 + ln^2 e),
+  so that a collision lasts t_c = pi / sqrt(k_n / m* - (eta / 2 m*)^2) and rebounds with
+  restitution e exactly (the force is not clamped at zero, as in LAMMPS gran/hooke);
+- hertz: f = 4/3 E* sqrt(R*) delta^(3/2) - eta v_n, eta = d_e sqrt(S_n m*),
+  S_n = 2 E* sqrt(R* delta), d_e = -2 sqrt(5/6) ln e / sqrt(pi^2 + ln^2 e) (Tsuji et al. 1992,
+  as in LIGGGHTS); elastic contact time t_c = 2.87 (m*^2 / (R* E*^2 v))^(1/5) (Hertz 1882).
+
+Particle-wall contacts use R* = R_i, m* = m_i; walls are of the particles' material, so
+E* = E / (2 (1 - nu^2)) for both pair kinds.
+"""
+
+from __future__ import annotations
+
+import math
+
+__all__ = ["damping_factor_hooke", "damping_factor_hertz", "effective_modulus",
+           "hooke_contact_time", "hertz_contact_time", "hooke_force", "hertz_force",
+           "capillary_force", "rupture_distance", "HOOKE", "HERTZ"]
+
+HOOKE = 0
+HERTZ = 1
+
+
+def damping_factor_hooke(restitution: float) -> float:
+    """c_e in eta = c_e sqrt(m* k_n) [-] for restitution e in (0, 1]."""
+    le = math.log(restitution)
+    return -2.0 * le / math.sqrt(math.pi**2 + le * le)
+
+
+def damping_factor_hertz(restitution: float) -> float:
+    """d_e in eta = d_e sqrt(S_n m*) [-] (Tsuji et al. 1992)."""
+    le = math.log(restitution)
+    return -2.0 * math.sqrt(5.0 / 6.0) * le / math.sqrt(math.pi**2 + le * le)
+
+
+def effective_modulus(youngs_modulus_Pa: float, poisson_ratio: float) -> float:
+    """E* = E / (2 (1 - nu^2)) for two bodies of one material [Pa]."""
+    return youngs_modulus_Pa / (2.0 * (1.0 - poisson_ratio**2))
+
+
+def hooke_contact_time(k_n: float, m_eff: float, restitution: float) -> float:
+    """Duration of a damped linear-spring collision [s]: pi / sqrt(k/m* - (eta/(2 m*))^2)."""
+    eta = damping_factor_hooke(restitution) * math.sqrt(m_eff * k_n)
+    return math.pi / math.sqrt(k_n / m_eff - (eta / (2.0 * m_eff)) ** 2)
+
+
+def hertz_contact_time(e_star: float, r_eff: float, m_eff: float, speed: float) -> float:
+    """Elastic Hertz collision time [s] at impact speed ``speed`` [m/s]."""
+    return 2.868265699 * (m_eff**2 / (r_eff * e_star**2 * speed)) ** 0.2
+
+
+def hooke_force(delta: float, v_n: float, k_n: float, m_eff: float, c_e: float) -> float:
+    """Magnitude of the repulsive normal force [N] (negative means attractive)."""
+    return k_n * delta - c_e * math.sqrt(m_eff * k_n) * v_n
+
+
+def hertz_force(delta: float, v_n: float, e_star: float, r_eff: float, m_eff: float,
+                d_e: float) -> float:
+    """Magnitude of the repulsive Hertz force with Tsuji damping [N]."""
+    sq = math.sqrt(r_eff * delta)
+    s_n = 2.0 * e_star * sq
+    return (4.0 / 3.0) * e_star * sq * delta - d_e * math.sqrt(s_n * m_eff) * v_n
+
+
+def rupture_distance(volume_m3: float, contact_angle_rad: float) -> float:
+    """Separation at which a liquid bridge breaks [m]: (1 + theta/2) V^(1/3) (Lian et al. 1993)."""
+    return (1.0 + 0.5 * contact_angle_rad) * volume_m3 ** (1.0 / 3.0)
+
+
+def capillary_force(separation_m: float, r_i: float, r_j: float, surface_tension: float,
+                    cos_theta: float, volume_m3: float, rupture_m: float) -> float:
+    """Attractive force of a liquid bridge [N] (Willett et al. 2000, closed form).
+
+    F = 2 pi R gamma cos(theta) / (1 + 2.1 S + 10 S^2), S = s sqrt(R / V), R = 2 r_i r_j /
+    (r_i + r_j); s <= 0 (in contact) gives the maximum 2 pi R gamma cos(theta); 0 beyond the
+    rupture distance.
+    """
+    if separation_m >= rupture_m:
+        return 0.0
+    R = 2.0 * r_i * r_j / (r_i + r_j)
+    S = max(separation_m, 0.0) * math.sqrt(R / volume_m3)
+    return 2.0 * math.pi * R * surface_tension * cos_theta / (1.0 + 2.1 * S + 10.0 * S * S)

@@ -1,0 +1,643 @@
+"""The engine: state, one simulation loop, stages (pour, impact), probes and checkpoints.
+
+``Simulation`` holds a scene and a :class:`State`, chooses the kernels the scene's effects need
+(:meth:`Simulation.effects_plan`) and integrates with velocity Verlet (plus rotation only
+when friction is declared). The neighbour list is a Verlet list (cutoff r_i + r_j + skin, plus
+the rupture distance with cohesion) rebuilt when a particle has moved more than half the skin.
+
+A step that goes unstable (an overlap beyond ``max_overlap`` of a diameter, or a non-finite
+position) raises :class:`DemInstability` naming the step, the time, the particle and a smaller
+time step; a particle that crosses a wall raises :class:`WallBreach`; particles above the
+domain top leave through the open top and are counted.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numba
+import numpy as np
+
+from . import __version__
+from . import kernels as K
+from .contact import (
+    damping_factor_hertz,
+    damping_factor_hooke,
+    effective_modulus,
+    hertz_contact_time,
+    hooke_contact_time,
+)
+from .scene import ImpactStage, PourStage, Scene, _surface_offset
+
+__all__ = ["State", "Simulation", "DemInstability", "WallBreach", "contact_time", "time_step",
+           "bed_surface", "pour_positions", "run_stage", "save_checkpoint", "load_checkpoint",
+           "BED", "PROJECTILE"]
+
+BED = 0
+PROJECTILE = 1
+
+
+class DemInstability(RuntimeError):
+    """A stage went unstable; the message names the step, time, particle and a smaller dt."""
+
+
+class WallBreach(RuntimeError):
+    """A particle went through a wall."""
+
+
+@dataclass
+class State:
+    """Particle state. Shapes: x, v, w (N, 3) [m, m/s, rad/s]; r, m (N,) [m, kg]; ids (N,)
+    int64; kind (N,) int8 (0 bed, 1 projectile); active (N,) bool."""
+
+    x: np.ndarray
+    v: np.ndarray
+    r: np.ndarray
+    m: np.ndarray
+    ids: np.ndarray
+    kind: np.ndarray
+    active: np.ndarray
+    w: np.ndarray
+    t: float = 0.0
+    step: int = 0
+    escaped: int = 0
+    escaped_energy_J: float = 0.0
+
+    @classmethod
+    def new(cls, x, r, m, v=None, kind=None):
+        n = len(r)
+        return cls(np.ascontiguousarray(x, float), np.zeros((n, 3)) if v is None else
+                   np.ascontiguousarray(v, float), np.ascontiguousarray(r, float),
+                   np.ascontiguousarray(m, float), np.arange(n, dtype=np.int64),
+                   np.zeros(n, np.int8) if kind is None else np.asarray(kind, np.int8),
+                   np.ones(n, bool), np.zeros((n, 3)))
+
+    @property
+    def n(self) -> int:
+        return len(self.r)
+
+    def append(self, x, v, r, m, kind):
+        """Add one particle (e.g. the projectile); returns its index."""
+        self.x = np.vstack([self.x, np.asarray(x, float)[None]])
+        self.v = np.vstack([self.v, np.asarray(v, float)[None]])
+        self.w = np.vstack([self.w, np.zeros((1, 3))])
+        self.r = np.append(self.r, r)
+        self.m = np.append(self.m, m)
+        self.ids = np.append(self.ids, self.ids.max() + 1 if len(self.ids) else 0)
+        self.kind = np.append(self.kind, np.int8(kind))
+        self.active = np.append(self.active, True)
+        return self.n - 1
+
+
+# ---------------------------------------------------------------------------- time step
+def _mean_props(scene: Scene):
+    d = scene.particles.diameter_m
+    return d / 2, scene.particles.mean_mass_kg
+
+
+def contact_time(scene: Scene, speed_mps: float | None = None) -> float:
+    """Contact time of two mean particles [s] (hooke: exact damped; hertz: elastic at speed)."""
+    r, m = _mean_props(scene)
+    c = scene.contact
+    if c.law == "hooke":
+        return hooke_contact_time(c.stiffness_Npm, m / 2, c.restitution)
+    v = speed_mps or scene.time.max_speed_mps
+    return hertz_contact_time(effective_modulus(c.youngs_modulus_Pa, c.poisson_ratio), r / 2,
+                              m / 2, v)
+
+
+def time_step(scene: Scene) -> float:
+    """dt [s]: fixed, or dt_fraction of the contact time at the scene's largest speed."""
+    if scene.time.dt_s is not None:
+        return scene.time.dt_s
+    return scene.time.dt_fraction * contact_time(scene)
+
+
+# ---------------------------------------------------------------------------- geometry
+def _container(scene: Scene):
+    """(floor z, kind, size): 'cylinder' radius or 'box' (lower, upper) for placing particles."""
+    floor = None
+    for w in scene.walls:
+        if w.type == "plane" and w.normal[2] > 0.99:
+            floor = w.point_m[2] if floor is None else max(floor, w.point_m[2])
+        if w.type == "box":
+            floor = w.lower_m[2]
+    for w in scene.walls:
+        if w.type == "cylinder":
+            return floor, "cylinder", w.radius_m
+        if w.type == "box":
+            return floor, "box", (w.lower_m, w.upper_m)
+    return floor, None, None
+
+
+def pour_positions(scene: Scene, spacing: float, rng: np.random.Generator):
+    """Positions and radii on a jittered cubic lattice above the floor, inside the walls: no
+    two spheres overlap, O(N). Returns (x (N, 3), r (N,))."""
+    p = scene.particles
+    n = p.count
+    d_max = p.diameter_m * (1 + p.dispersion)
+    r = 0.5 * p.diameter_m * (1 + p.dispersion * rng.uniform(-1, 1, n))
+    a = spacing * d_max
+    floor, kind, size = _container(scene)
+    if floor is None or kind is None:
+        raise ValueError("pour: the scene needs a floor (a plane with normal +z, or a box) and a "
+                         "cylinder or box wall to pour into")
+    if kind == "cylinder":
+        R = size - 0.5 * a
+        k = int(R // a)
+        g = np.arange(-k, k + 1) * a
+        gx, gy = np.meshgrid(g, g, indexing="ij")
+        keep = gx**2 + gy**2 <= R**2
+        layer = np.column_stack([gx[keep], gy[keep]])
+    else:
+        lo, hi = size
+        gx = np.arange(lo[0] + 0.5 * a, hi[0] - 0.5 * a + 1e-12, a)
+        gy = np.arange(lo[1] + 0.5 * a, hi[1] - 0.5 * a + 1e-12, a)
+        mx, my = np.meshgrid(gx, gy, indexing="ij")
+        layer = np.column_stack([mx.ravel(), my.ravel()])
+    if len(layer) == 0:
+        raise ValueError("pour: the container is narrower than one lattice cell")
+    n_layers = -(-n // len(layer))
+    z = floor + 0.5 * a + np.arange(n_layers) * a
+    xy = np.tile(layer, (n_layers, 1))[:n]
+    zz = np.repeat(z, len(layer))[:n]
+    x = np.column_stack([xy, zz])
+    slack = 0.5 * (a - d_max) * 0.95
+    x += rng.uniform(-slack, slack, x.shape)
+    return x, r
+
+
+def bed_surface(x, r, axis_xy=(0.0, 0.0), radius=None, slab=None, fraction=0.5):
+    """Height of the bed's top surface [m]: where the packing fraction, averaged in horizontal
+    slabs within ``radius`` of the axis, falls to ``fraction`` of its bulk value (the median of
+    the slabs in the middle of the bed). Exact sphere-slab volumes.
+
+    Parameters
+    ----------
+    x, r : arrays
+        Positions (N, 3) [m] and radii (N,) [m] of the bed particles.
+    axis_xy : (float, float)
+        Axis of the averaging cylinder [m].
+    radius : float, optional
+        Its radius [m]; default: the particles' horizontal extent minus two diameters.
+    slab : float, optional
+        Slab thickness [m]; default a quarter of the mean diameter.
+    """
+    d = 2 * float(np.mean(r))
+    rho = np.hypot(x[:, 0] - axis_xy[0], x[:, 1] - axis_xy[1])
+    if radius is None:
+        radius = max(float(rho.max()) - 2 * d, 2 * d)
+    sel = rho < radius
+    xs, rs = x[sel, 2], r[sel]
+    slab = slab or d / 4
+    z0, z1 = float((xs - rs).min()), float((xs + rs).max())
+    edges = np.arange(z0, z1 + slab, slab)
+    lo, hi = edges[:-1], edges[1:]
+    # volume of each sphere between lo and hi: pi * int (r^2 - (z - zc)^2) dz
+    a = np.clip(lo[None, :] - xs[:, None], -rs[:, None], rs[:, None])
+    b = np.clip(hi[None, :] - xs[:, None], -rs[:, None], rs[:, None])
+    vol = np.pi * (rs[:, None] ** 2 * (b - a) - (b**3 - a**3) / 3)
+    phi = vol.sum(0) / (np.pi * radius**2 * slab)
+    mid = (lo + hi) / 2
+    top = float((xs + rs).max())
+    bulk = float(np.median(phi[(mid > z0 + 0.25 * (top - z0)) & (mid < z0 + 0.6 * (top - z0))]))
+    above = np.nonzero(phi < fraction * bulk)[0]
+    # the first slab from the top downwards where phi reaches the threshold
+    k = len(phi) - 1
+    while k > 0 and phi[k] < fraction * bulk:
+        k -= 1
+    if k >= len(phi) - 1 or len(above) == 0:
+        return top
+    # interpolate between slab k (>= threshold) and k + 1 (< threshold)
+    p0, p1 = phi[k], phi[k + 1]
+    t = (p0 - fraction * bulk) / (p0 - p1) if p0 != p1 else 0.0
+    return float(mid[k] + t * (mid[k + 1] - mid[k]))
+
+
+# ---------------------------------------------------------------------------- simulation
+@dataclass
+class Probes:
+    """What the declared probes collected during a stage."""
+
+    binned: dict | None = None
+    energy: list = field(default_factory=list)
+    snapshots: list = field(default_factory=list)
+
+
+class Simulation:
+    """A scene, its state and the kernels its effects need.
+
+    Parameters
+    ----------
+    scene : Scene
+    state : State
+    dt : float, optional
+        Time step [s]; default :func:`time_step`.
+    skin : float, optional
+        Verlet skin [m]; default 0.2 mean diameters.
+    threads : int, optional
+        numba threads (default: all cores).
+    max_overlap : float
+        Instability threshold: overlap / diameter [-].
+    check_every : int
+        Steps between stability and wall checks.
+    """
+
+    def __init__(self, scene: Scene, state: State, dt: float | None = None,
+                 skin: float | None = None, threads: int | None = None,
+                 max_overlap: float = 0.1, check_every: int = 20):
+        self.scene = scene
+        self.state = state
+        self.dt = float(dt if dt is not None else time_step(scene))
+        self.skin = float(skin if skin is not None else 0.2 * scene.particles.diameter_m)
+        if threads is not None:
+            numba.set_num_threads(int(threads))
+        self.max_overlap = max_overlap
+        self.check_every = check_every
+        c = scene.contact
+        self.law = 0 if c.law == "hooke" else 1
+        self.kn = c.stiffness_Npm if c.law == "hooke" else 0.0
+        self.ce = damping_factor_hooke(c.restitution) if c.law == "hooke" else 0.0
+        self.estar = effective_modulus(c.youngs_modulus_Pa, c.poisson_ratio) \
+            if c.law == "hertz" else 0.0
+        self.de = damping_factor_hertz(c.restitution) if c.law == "hertz" else 0.0
+        planes, radii = [], []
+        for w in scene.walls:
+            if w.type == "plane":
+                planes.append([*w.point_m, *w.normal])
+            elif w.type == "cylinder":
+                radii.append(w.radius_m)
+            elif w.type == "box":
+                lo, hi = w.lower_m, w.upper_m
+                planes += [[lo[0], 0, 0, 1, 0, 0], [hi[0], 0, 0, -1, 0, 0],
+                           [0, lo[1], 0, 0, 1, 0], [0, hi[1], 0, 0, -1, 0],
+                           [0, 0, lo[2], 0, 0, 1]]
+                if not w.roofless:
+                    planes.append([0, 0, hi[2], 0, 0, -1])
+        self.planes = np.array(planes, float).reshape(-1, 6)
+        self.radii = np.array(radii, float)
+        self.n_walls = len(self.planes) + len(self.radii)
+        self.g = np.array(scene.gravity_mps2, float)
+        self.friction = scene.friction is not None
+        self.cohesion = scene.cohesion is not None
+        self.reach = self.skin + (scene.cohesion.rupture_distance_m if self.cohesion else 0.0)
+        self.drag = 0.0
+        self._alloc()
+
+    # -- arrays --------------------------------------------------------------------------
+    def _alloc(self):
+        s = self.state
+        n = s.n
+        self.f = np.zeros((n, 3))
+        self.maxov = np.zeros(n)
+        self.disp2 = np.zeros(n)
+        self.inv_m = 1.0 / s.m
+        self.x_ref = s.x.copy()
+        self.start = np.zeros(n + 1, np.int64)
+        self.nbr = np.zeros(0, np.int64)
+        if self.friction:
+            self.tq = np.zeros((n, 3))
+            self.inv_I = 1.0 / (0.4 * s.m * s.r**2)
+            self.hist = np.zeros((0, 3))
+            self.hist_w = np.zeros((n, self.n_walls, 3))
+        self.n_rebuilds = 0
+        self.rebuild()
+        self.compute_forces()
+
+    def effects_plan(self) -> dict:
+        """The kernels this scene runs each step (what 'only the declared effects' means)."""
+        plan = ["_drift", "_kick", "neighbour list on displacement > skin/2"]
+        plan.append("_pair_forces_friction" if self.friction else "_pair_forces_frictionless")
+        if self.n_walls:
+            plan.append("_wall_forces_friction" if self.friction else "_wall_forces_frictionless")
+        if self.cohesion:
+            plan.append("_capillary_forces")
+        if self.friction:
+            plan.append("_kick_rot")
+        return {"kernels": plan, "law": self.scene.contact.law, "reach_m": self.reach,
+                "gravity": bool(np.any(self.g)), "probes": sorted(self.scene.probes)}
+
+    def rebuild(self):
+        s = self.state
+        act = s.active
+        if not act.any():
+            self.start = np.zeros(s.n + 1, np.int64)
+            self.nbr = np.zeros(0, np.int64)
+            return
+        xa = s.x[act]
+        lo = xa.min(0) - 1e-9
+        hi = xa.max(0) + 1e-9
+        cell = 2 * float(s.r.max()) + self.reach
+        ncell = np.maximum(1, np.minimum(((hi - lo) / cell).astype(np.int64), 256))
+        cs, ci = K._build_cells(s.x, act, lo, cell, ncell)
+        start, nbr = K._build_neighbors(s.x, s.r, act, lo, cell, ncell, cs, ci, self.reach)
+        if self.friction:
+            self.hist = K._remap_history(self.start, self.nbr, self.hist, start, nbr) \
+                if len(self.hist) else np.zeros((len(nbr), 3))
+        self.start, self.nbr = start, nbr
+        self.x_ref[:] = s.x
+        self.n_rebuilds += 1
+
+    def compute_forces(self):
+        s = self.state
+        if self.friction:
+            fr = self.scene.friction
+            K._pair_forces_friction(s.x, s.v, s.w, s.r, s.m, self.start, self.nbr, self.law,
+                                    self.kn, self.ce, self.estar, self.de,
+                                    fr.tangential_stiffness_ratio, fr.mu_pp, self.dt, self.hist,
+                                    self.f, self.tq, self.maxov)
+            if self.n_walls:
+                K._wall_forces_friction(s.x, s.v, s.w, s.r, s.m, s.active, self.planes,
+                                        self.radii, self.law, self.kn, self.ce, self.estar,
+                                        self.de, fr.tangential_stiffness_ratio, fr.mu_pw,
+                                        self.dt, self.hist_w, self.f, self.tq, self.maxov)
+        else:
+            K._pair_forces_frictionless(s.x, s.v, s.r, s.m, self.start, self.nbr, self.law,
+                                        self.kn, self.ce, self.estar, self.de, self.f,
+                                        self.maxov)
+            if self.n_walls:
+                K._wall_forces_frictionless(s.x, s.v, s.r, s.m, s.active, self.planes,
+                                            self.radii, self.law, self.kn, self.ce, self.estar,
+                                            self.de, self.f, self.maxov)
+        if self.cohesion:
+            c = self.scene.cohesion
+            K._capillary_forces(s.x, s.r, self.start, self.nbr, c.surface_tension_Npm,
+                                math.cos(c.contact_angle_rad), c.bridge_volume_m3,
+                                c.rupture_distance_m, self.f)
+
+    # -- the loop ------------------------------------------------------------------------
+    def run(self, n_steps: int, callback=None, callback_every: int = 0, bar=None):
+        """Advance ``n_steps`` velocity-Verlet steps.
+
+        ``callback(sim)`` is called every ``callback_every`` steps (probes, stop criteria); a
+        True return value stops the run early.
+        """
+        s = self.state
+        dt, half = self.dt, 0.5 * self.dt
+        half_skin2 = (0.5 * self.skin) ** 2
+        for k in range(n_steps):
+            K._kick(s.v, self.f, self.inv_m, self.g, self.drag, half, s.active)
+            if self.friction:
+                K._kick_rot(s.w, self.tq, self.inv_I, half, s.active)
+            K._drift(s.x, s.v, dt, s.active, self.x_ref, self.disp2)
+            if self.disp2.max() > half_skin2:
+                self.rebuild()
+            self.compute_forces()
+            K._kick(s.v, self.f, self.inv_m, self.g, self.drag, half, s.active)
+            if self.friction:
+                K._kick_rot(s.w, self.tq, self.inv_I, half, s.active)
+            s.step += 1
+            s.t += dt
+            if s.step % self.check_every == 0:
+                self.check()
+            if bar is not None and (k & 255) == 255:
+                bar.update(256)
+            if callback_every and s.step % callback_every == 0 and callback is not None:
+                if callback(self):
+                    break
+        return self
+
+    # -- checks --------------------------------------------------------------------------
+    def check(self):
+        """Stability, walls and the open top (called every ``check_every`` steps)."""
+        s = self.state
+        i = int(np.argmax(self.maxov))
+        bad = ~np.isfinite(s.x).all(1) & s.active
+        if bad.any() or self.maxov[i] > self.max_overlap:
+            if bad.any():
+                i = int(np.argmax(bad))
+                what = "a non-finite position"
+            else:
+                what = (f"an overlap of {self.maxov[i]:.3g} diameters (limit "
+                        f"{self.max_overlap:g})")
+            vmax = float(np.sqrt(np.nanmax(np.sum(s.v[s.active] ** 2, 1))))
+            raise DemInstability(
+                f"unstable at step {s.step} (t = {s.t:.6g} s): particle {int(s.ids[i])} has "
+                f"{what}; largest speed {vmax:.3g} m/s. Try dt = {0.5 * self.dt:.3g} s (now "
+                f"{self.dt:.3g} s), or a stiffer contact law if the overlap grows at every dt.")
+        # walls: a centre beyond a wall by more than a radius went through it
+        for k in range(len(self.planes)):
+            p = self.planes[k]
+            gap = (s.x - p[:3]) @ p[3:]
+            out = (gap < -s.r) & s.active
+            if out.any():
+                i = int(np.argmax(out))
+                raise WallBreach(f"step {s.step} (t = {s.t:.6g} s): particle {int(s.ids[i])} "
+                                 f"went through plane wall {k} (gap {gap[i]:.3g} m)")
+        for R in self.radii:
+            rho = np.hypot(s.x[:, 0], s.x[:, 1])
+            out = (rho > R + s.r) & s.active
+            if out.any():
+                i = int(np.argmax(out))
+                raise WallBreach(f"step {s.step} (t = {s.t:.6g} s): particle {int(s.ids[i])} "
+                                 f"went through the cylinder wall (r = {rho[i]:.4g} m > R = "
+                                 f"{R:.4g} m)")
+        top = self.scene.domain_top_m
+        if math.isfinite(top):
+            gone = (s.x[:, 2] > top) & s.active
+            if gone.any():
+                ke = 0.5 * s.m[gone] * np.sum(s.v[gone] ** 2, 1)
+                pe = -s.m[gone] * (s.x[gone] @ self.g)
+                s.escaped_energy_J += float(ke.sum() + pe.sum())
+                s.escaped += int(gone.sum())
+                s.active[gone] = False
+                s.v[gone] = 0.0
+                self.f[gone] = 0.0
+                self.rebuild()
+
+    # -- energies ------------------------------------------------------------------------
+    def energies(self) -> dict:
+        """Kinetic (translation + rotation), elastic, gravitational energy [J]."""
+        s = self.state
+        a = s.active
+        ke = 0.5 * float(np.sum(s.m[a] * np.sum(s.v[a] ** 2, 1)))
+        if self.friction:
+            ke += 0.5 * float(np.sum(0.4 * s.m[a] * s.r[a] ** 2 * np.sum(s.w[a] ** 2, 1)))
+        el = float(K._elastic_energy(s.x, s.r, self.start, self.nbr, a, self.planes, self.radii,
+                                     self.law, self.kn, self.estar))
+        pe = -float(np.sum(s.m[a] * (s.x[a] @ self.g)))
+        return {"t_s": s.t, "kinetic_J": ke, "elastic_J": el, "gravity_J": pe,
+                "total_J": ke + el + pe, "escaped_J": s.escaped_energy_J}
+
+
+# ---------------------------------------------------------------------------- stages
+def _progress(total, desc, enabled):
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc=desc, unit="step", unit_scale=True, disable=not enabled,
+                leave=False)
+
+
+def run_pour(sim: Simulation, stage: PourStage, progress: bool = False) -> dict:
+    """Let the particles fall and settle; stop when KE per particle < ke_threshold_J."""
+    s = sim.state
+    n_max = int(math.ceil(stage.max_time_s / sim.dt))
+    check = max(1, int(round(2e-3 / sim.dt)))  # every 2 ms of simulated time
+    sim.drag = stage.relax_damping_kgps
+    info = {"settled": False}
+
+    def cb(sm):
+        ke = sm.energies()["kinetic_J"] / max(1, int(sm.state.active.sum()))
+        info["ke_per_particle_J"] = ke
+        return s.t >= stage.min_time_s and ke < stage.ke_threshold_J
+
+    bar = _progress(n_max, "pour", progress)
+    t0 = time.perf_counter()
+    sim.run(n_max, cb, check, bar)
+    bar.close()
+    sim.drag = 0.0
+    info["settled"] = info.get("ke_per_particle_J", np.inf) < stage.ke_threshold_J
+    info.update(wall_s=time.perf_counter() - t0, t_s=s.t, steps=s.step)
+    return info
+
+
+def run_impact(sim: Simulation, stage: ImpactStage, progress: bool = False,
+               surface_z: float | None = None) -> tuple[dict, Probes]:
+    """Add the projectile and run for the stage's duration, sampling the declared probes."""
+    s = sim.state
+    scene = sim.scene
+    bed = s.kind == BED
+    if surface_z is None:
+        surface_z = bed_surface(s.x[bed & s.active], s.r[bed & s.active],
+                                axis_xy=stage.position_m[:2])
+    pz = stage.position_m[2]
+    if isinstance(pz, str):
+        pz = surface_z + 0.5 * stage.diameter_m + _surface_offset(pz, stage.diameter_m)
+    pos = (stage.position_m[0], stage.position_m[1], pz)
+    s.append(pos, stage.velocity_mps, 0.5 * stage.diameter_m, stage.mass_kg, PROJECTILE)
+    sim._alloc()
+    probes = Probes()
+    bp = scene.probes.get("binned_peak")
+    en = scene.probes.get("energy")
+    sn = scene.probes.get("snapshots")
+    if bp is not None:
+        d = scene.particles.diameter_m
+        rw, zw = bp.r_width_m or d, bp.z_width_m or 2 * d
+        probes.binned = {
+            "axis_xy_m": list(pos[:2]), "surface_z_m": surface_z, "r_width_m": rw,
+            "z_width_m": zw, "max_up": np.full((bp.r_bins, bp.z_bins), -np.inf),
+            "max_down": np.full((bp.r_bins, bp.z_bins), -np.inf),
+            "t_up": np.zeros((bp.r_bins, bp.z_bins)), "t_down": np.zeros((bp.r_bins, bp.z_bins)),
+            "count_mean": np.zeros((bp.r_bins, bp.z_bins)), "n_samples": 0,
+            "axis_t": [], "axis_series": []}
+        sums = np.zeros((bp.r_bins, bp.z_bins))
+        counts = np.zeros((bp.r_bins, bp.z_bins), np.int64)
+    t_start = s.t
+    e_start = sim.energies() if en is not None else None
+    every = [p.every for p in (bp, en, sn) if p is not None]
+    cb_every = math.gcd(*every) if every else 0
+
+    def cb(sm):
+        st = sm.state
+        if bp is not None and st.step % bp.every == 0:
+            b = probes.binned
+            K._binned_mean_az(st.x, sm.f, sm.inv_m, st.active, pos[0], pos[1], surface_z, rw, zw,
+                              bp.r_bins, bp.z_bins, sums, counts)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                mean = np.where(counts > 0, sums / np.maximum(counts, 1), np.nan)
+            t = st.t - t_start
+            up = np.nan_to_num(mean, nan=-np.inf)
+            down = np.nan_to_num(-mean, nan=-np.inf)
+            m_up = up > b["max_up"]
+            m_dn = down > b["max_down"]
+            b["max_up"][m_up] = up[m_up]
+            b["t_up"][m_up] = t
+            b["max_down"][m_dn] = down[m_dn]
+            b["t_down"][m_dn] = t
+            b["count_mean"] += counts
+            b["n_samples"] += 1
+            if bp.axis_series:
+                b["axis_t"].append(t)
+                b["axis_series"].append(mean[0].copy())
+        if en is not None and st.step % en.every == 0:
+            e = sm.energies()
+            e["dissipated_J"] = e_start["total_J"] - e["total_J"] - (e["escaped_J"]
+                                                                     - e_start["escaped_J"])
+            probes.energy.append(e)
+        if sn is not None and st.step % sn.every == 0:
+            probes.snapshots.append((st.t, st.x.copy()))
+        return False
+
+    n = int(math.ceil(stage.duration_s / sim.dt))
+    bar = _progress(n, "impact", progress)
+    t0 = time.perf_counter()
+    sim.run(n, cb if cb_every else None, cb_every, bar)
+    bar.close()
+    if probes.binned is not None:
+        b = probes.binned
+        b["count_mean"] = b["count_mean"] / max(1, b["n_samples"])
+        b["axis_t"] = np.array(b["axis_t"])
+        b["axis_series"] = np.array(b["axis_series"]).reshape(len(b["axis_t"]), -1)
+    info = {"wall_s": time.perf_counter() - t0, "steps": n, "t_s": s.t,
+            "surface_z_m": surface_z, "projectile_start_m": list(pos),
+            "particle_steps_per_s": s.n * n / max(time.perf_counter() - t0, 1e-12),
+            "escaped": s.escaped}
+    return info, probes
+
+
+def run_stage(sim: Simulation, stage, progress: bool = False):
+    """Run one stage; returns (info dict, Probes)."""
+    if isinstance(stage, PourStage):
+        return run_pour(sim, stage, progress), Probes()
+    if isinstance(stage, ImpactStage):
+        return run_impact(sim, stage, progress)
+    raise TypeError(stage)
+
+
+# ---------------------------------------------------------------------------- checkpoints
+def save_checkpoint(path, sim: Simulation, meta: dict | None = None) -> Path:
+    """Write the state (and contact history) as npz, atomically; records scene, seed, version."""
+    import os
+    import tempfile
+
+    s = sim.state
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    doc = {"format": "dem-checkpoint", "version": 1, "dem": __version__, "t_s": s.t,
+           "step": s.step, "dt_s": sim.dt, "seed": sim.scene.particles.seed,
+           "scene_hash": sim.scene.hash, "escaped": s.escaped,
+           "escaped_energy_J": s.escaped_energy_J, **(meta or {})}
+    arrays = dict(x=s.x, v=s.v, w=s.w, r=s.r, m=s.m, ids=s.ids, kind=s.kind, active=s.active,
+                  f=sim.f, scene_toml=np.array(sim.scene.source), meta=np.array(json.dumps(doc)))
+    if sim.friction:
+        arrays.update(tq=sim.tq, nbr_start=sim.start, nbr=sim.nbr, hist=sim.hist,
+                      hist_w=sim.hist_w)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz")
+    os.close(fd)
+    try:
+        np.savez(tmp, **arrays)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
+def load_checkpoint(path, scene: Scene, **sim_kw) -> Simulation:
+    """A Simulation that continues from a checkpoint of the same scene, bit for bit.
+
+    The forces (and torques, and the tangential springs with friction) of the last step are
+    restored as saved: recomputing them would use v(t) where the run used v(t - dt/2)."""
+    z = np.load(path, allow_pickle=False)
+    meta = json.loads(str(z["meta"]))
+    if meta.get("format") != "dem-checkpoint":
+        raise ValueError(f"{path}: not a dem checkpoint")
+    if meta.get("scene_hash") != scene.hash:
+        raise ValueError(f"{path}: written for scene {meta.get('scene_hash')}, not for this "
+                         f"scene ({scene.hash})")
+    st = State(z["x"].copy(), z["v"].copy(), z["r"].copy(), z["m"].copy(), z["ids"].copy(),
+               z["kind"].copy(), z["active"].copy(), z["w"].copy(), float(meta["t_s"]),
+               int(meta["step"]), int(meta["escaped"]), float(meta["escaped_energy_J"]))
+    sim_kw.setdefault("dt", float(meta["dt_s"]))
+    sim = Simulation(scene, st, **sim_kw)
+    sim.f[:] = z["f"]
+    if sim.friction:
+        sim.tq[:] = z["tq"]
+        sim.hist = K._remap_history(z["nbr_start"], z["nbr"], z["hist"], sim.start, sim.nbr)
+        sim.hist_w[:] = z["hist_w"]
+    sim.meta = meta
+    return sim

@@ -1,0 +1,526 @@
+"""Private numba kernels on plain arrays: cells, neighbour lists, contact forces, integration,
+probes. Nothing here imports from the package but its numba configuration; every parameter
+arrives as an array or a scalar. The engine picks which kernels a scene needs: a frictionless
+scene never calls the tangential kernels, a scene without cohesion never the capillary one.
+
+Shapes: x, v, f, w (angular velocity), tq (torque): (N, 3) float64; r (radius), m (mass),
+inv_m, inv_I: (N,); active: (N,) bool (False once a particle left through the open top).
+Neighbour lists are full (each pair in both rows) in CSR form, start (N+1,), nbr (M,), each
+row sorted by index, so every particle's force is summed by one thread in a fixed order:
+results do not depend on the thread count or on when the list was rebuilt.
+Law codes: 0 hooke, 1 hertz (see :mod:`dem.contact` for the equations).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from .config import NJIT, NJIT_PARALLEL
+
+
+# ---------------------------------------------------------------------------- cells, lists
+@njit(**NJIT)
+def _cell_of(xi, lo, cell, ncell):
+    cx = int((xi[0] - lo[0]) / cell)
+    cy = int((xi[1] - lo[1]) / cell)
+    cz = int((xi[2] - lo[2]) / cell)
+    cx = min(max(cx, 0), ncell[0] - 1)
+    cy = min(max(cy, 0), ncell[1] - 1)
+    cz = min(max(cz, 0), ncell[2] - 1)
+    return cx, cy, cz
+
+
+@njit(**NJIT)
+def _build_cells(x, active, lo, cell, ncell):
+    """Counting sort of particles into cells: (cell_start (C+1,), cell_items (n_active,))."""
+    n = x.shape[0]
+    nc = ncell[0] * ncell[1] * ncell[2]
+    cid = np.empty(n, np.int64)
+    counts = np.zeros(nc + 1, np.int64)
+    for i in range(n):
+        if active[i]:
+            cx, cy, cz = _cell_of(x[i], lo, cell, ncell)
+            c = (cz * ncell[1] + cy) * ncell[0] + cx
+            cid[i] = c
+            counts[c + 1] += 1
+        else:
+            cid[i] = -1
+    for c in range(nc):
+        counts[c + 1] += counts[c]
+    fill = counts[:-1].copy()
+    items = np.empty(counts[nc], np.int64)
+    for i in range(n):
+        c = cid[i]
+        if c >= 0:
+            items[fill[c]] = i
+            fill[c] += 1
+    return counts, items
+
+
+@njit(**NJIT_PARALLEL)
+def _build_neighbors(x, r, active, lo, cell, ncell, cell_start, cell_items, reach):
+    """Full neighbour list: j in row i when |x_i - x_j| < r_i + r_j + reach."""
+    n = x.shape[0]
+    counts = np.zeros(n + 1, np.int64)
+    for i in prange(n):
+        if not active[i]:
+            continue
+        cx, cy, cz = _cell_of(x[i], lo, cell, ncell)
+        c_n = 0
+        for dz in range(-1, 2):
+            z = cz + dz
+            if z < 0 or z >= ncell[2]:
+                continue
+            for dy in range(-1, 2):
+                y = cy + dy
+                if y < 0 or y >= ncell[1]:
+                    continue
+                for dx in range(-1, 2):
+                    xx = cx + dx
+                    if xx < 0 or xx >= ncell[0]:
+                        continue
+                    c = (z * ncell[1] + y) * ncell[0] + xx
+                    for k in range(cell_start[c], cell_start[c + 1]):
+                        j = cell_items[k]
+                        if j == i:
+                            continue
+                        cut = r[i] + r[j] + reach
+                        d0 = x[j, 0] - x[i, 0]
+                        d1 = x[j, 1] - x[i, 1]
+                        d2 = x[j, 2] - x[i, 2]
+                        if d0 * d0 + d1 * d1 + d2 * d2 < cut * cut:
+                            c_n += 1
+        counts[i + 1] = c_n
+    for i in range(n):
+        counts[i + 1] += counts[i]
+    nbr = np.empty(counts[n], np.int64)
+    for i in prange(n):
+        if not active[i]:
+            continue
+        cx, cy, cz = _cell_of(x[i], lo, cell, ncell)
+        p = counts[i]
+        for dz in range(-1, 2):
+            z = cz + dz
+            if z < 0 or z >= ncell[2]:
+                continue
+            for dy in range(-1, 2):
+                y = cy + dy
+                if y < 0 or y >= ncell[1]:
+                    continue
+                for dx in range(-1, 2):
+                    xx = cx + dx
+                    if xx < 0 or xx >= ncell[0]:
+                        continue
+                    c = (z * ncell[1] + y) * ncell[0] + xx
+                    for k in range(cell_start[c], cell_start[c + 1]):
+                        j = cell_items[k]
+                        if j == i:
+                            continue
+                        cut = r[i] + r[j] + reach
+                        d0 = x[j, 0] - x[i, 0]
+                        d1 = x[j, 1] - x[i, 1]
+                        d2 = x[j, 2] - x[i, 2]
+                        if d0 * d0 + d1 * d1 + d2 * d2 < cut * cut:
+                            nbr[p] = j
+                            p += 1
+        nbr[counts[i]:counts[i + 1]] = np.sort(nbr[counts[i]:counts[i + 1]])
+    return counts, nbr
+
+
+@njit(**NJIT_PARALLEL)
+def _remap_history(old_start, old_nbr, old_hist, new_start, new_nbr):
+    """Carry tangential springs over to a rebuilt list (rows sorted: a merge per row)."""
+    n = new_start.shape[0] - 1
+    hist = np.zeros((new_nbr.shape[0], 3))
+    for i in prange(n):
+        a = old_start[i]
+        a_end = old_start[i + 1]
+        for p in range(new_start[i], new_start[i + 1]):
+            j = new_nbr[p]
+            while a < a_end and old_nbr[a] < j:
+                a += 1
+            if a < a_end and old_nbr[a] == j:
+                hist[p, 0] = old_hist[a, 0]
+                hist[p, 1] = old_hist[a, 1]
+                hist[p, 2] = old_hist[a, 2]
+    return hist
+
+
+# ---------------------------------------------------------------------------- normal law
+@njit(**NJIT)
+def _normal_force(law, delta, vn, m_eff, r_eff, kn, ce, estar, de):
+    """Magnitude of the repulsive normal force (dem.contact.hooke_force / hertz_force)."""
+    if law == 0:
+        return kn * delta - ce * math.sqrt(m_eff * kn) * vn
+    sq = math.sqrt(r_eff * delta)
+    return (4.0 / 3.0) * estar * sq * delta - de * math.sqrt(2.0 * estar * sq * m_eff) * vn
+
+
+@njit(**NJIT)
+def _normal_stiffness(law, delta, r_eff, kn, estar):
+    """k_n (hooke) or the tangent stiffness S_n = 2 E* sqrt(R* delta) (hertz) [N/m]."""
+    if law == 0:
+        return kn
+    return 2.0 * estar * math.sqrt(r_eff * delta)
+
+
+# ---------------------------------------------------------------------------- pair forces
+@njit(**NJIT_PARALLEL)
+def _pair_forces_frictionless(x, v, r, m, start, nbr, law, kn, ce, estar, de, f, maxov):
+    """Normal contact forces only: f[i] = sum over the row of i. maxov[i]: largest overlap/d."""
+    n = x.shape[0]
+    for i in prange(n):
+        f0 = 0.0
+        f1 = 0.0
+        f2 = 0.0
+        mo = 0.0
+        for p in range(start[i], start[i + 1]):
+            j = nbr[p]
+            d0 = x[j, 0] - x[i, 0]
+            d1 = x[j, 1] - x[i, 1]
+            d2 = x[j, 2] - x[i, 2]
+            dist2 = d0 * d0 + d1 * d1 + d2 * d2
+            rs = r[i] + r[j]
+            if dist2 >= rs * rs:
+                continue
+            dist = math.sqrt(dist2)
+            delta = rs - dist
+            inv = 1.0 / dist
+            n0 = d0 * inv
+            n1 = d1 * inv
+            n2 = d2 * inv
+            vn = (v[j, 0] - v[i, 0]) * n0 + (v[j, 1] - v[i, 1]) * n1 + (v[j, 2] - v[i, 2]) * n2
+            m_eff = m[i] * m[j] / (m[i] + m[j])
+            r_eff = r[i] * r[j] / rs
+            fn = _normal_force(law, delta, vn, m_eff, r_eff, kn, ce, estar, de)
+            f0 -= fn * n0
+            f1 -= fn * n1
+            f2 -= fn * n2
+            ov = delta / (2.0 * min(r[i], r[j]))
+            if ov > mo:
+                mo = ov
+        f[i, 0] = f0
+        f[i, 1] = f1
+        f[i, 2] = f2
+        maxov[i] = mo
+
+
+@njit(**NJIT)
+def _tangential(vc0, vc1, vc2, n0, n1, n2, xi, fn, kt, eta_t, mu, dt):
+    """Cundall-Strack spring: update xi (3,) in place, return the tangential force on i."""
+    vcn = vc0 * n0 + vc1 * n1 + vc2 * n2
+    vt0 = vc0 - vcn * n0
+    vt1 = vc1 - vcn * n1
+    vt2 = vc2 - vcn * n2
+    # keep the spring in the current tangent plane, at its length
+    old = math.sqrt(xi[0] ** 2 + xi[1] ** 2 + xi[2] ** 2)
+    xin = xi[0] * n0 + xi[1] * n1 + xi[2] * n2
+    xi[0] -= xin * n0
+    xi[1] -= xin * n1
+    xi[2] -= xin * n2
+    new = math.sqrt(xi[0] ** 2 + xi[1] ** 2 + xi[2] ** 2)
+    if new > 0.0:
+        s = old / new
+        xi[0] *= s
+        xi[1] *= s
+        xi[2] *= s
+    xi[0] += vt0 * dt
+    xi[1] += vt1 * dt
+    xi[2] += vt2 * dt
+    ft0 = -kt * xi[0] - eta_t * vt0
+    ft1 = -kt * xi[1] - eta_t * vt1
+    ft2 = -kt * xi[2] - eta_t * vt2
+    ftm = math.sqrt(ft0 * ft0 + ft1 * ft1 + ft2 * ft2)
+    lim = mu * abs(fn)
+    if ftm > lim:
+        if ftm > 0.0:
+            s = lim / ftm
+            ft0 *= s
+            ft1 *= s
+            ft2 *= s
+        # sliding: the spring holds the Coulomb force
+        xi[0] = -ft0 / kt
+        xi[1] = -ft1 / kt
+        xi[2] = -ft2 / kt
+    return ft0, ft1, ft2
+
+
+@njit(**NJIT_PARALLEL)
+def _pair_forces_friction(x, v, w, r, m, start, nbr, law, kn, ce, estar, de, kt_ratio, mu, dt,
+                          hist, f, tq, maxov):
+    """Normal and Cundall-Strack tangential forces and torques; hist (M, 3) per list entry."""
+    n = x.shape[0]
+    for i in prange(n):
+        f0 = 0.0
+        f1 = 0.0
+        f2 = 0.0
+        t0 = 0.0
+        t1 = 0.0
+        t2 = 0.0
+        mo = 0.0
+        for p in range(start[i], start[i + 1]):
+            j = nbr[p]
+            d0 = x[j, 0] - x[i, 0]
+            d1 = x[j, 1] - x[i, 1]
+            d2 = x[j, 2] - x[i, 2]
+            dist2 = d0 * d0 + d1 * d1 + d2 * d2
+            rs = r[i] + r[j]
+            if dist2 >= rs * rs:
+                hist[p, 0] = 0.0
+                hist[p, 1] = 0.0
+                hist[p, 2] = 0.0
+                continue
+            dist = math.sqrt(dist2)
+            delta = rs - dist
+            inv = 1.0 / dist
+            n0 = d0 * inv
+            n1 = d1 * inv
+            n2 = d2 * inv
+            vn = (v[j, 0] - v[i, 0]) * n0 + (v[j, 1] - v[i, 1]) * n1 + (v[j, 2] - v[i, 2]) * n2
+            m_eff = m[i] * m[j] / (m[i] + m[j])
+            r_eff = r[i] * r[j] / rs
+            fn = _normal_force(law, delta, vn, m_eff, r_eff, kn, ce, estar, de)
+            # velocity of i relative to j at the contact point, the middle of the overlap:
+            # lever arms l_i = r_i - delta/2, l_j = r_j - delta/2 (so that the torques conserve
+            # angular momentum exactly)
+            li = r[i] - 0.5 * delta
+            lj = r[j] - 0.5 * delta
+            a0 = li * w[i, 0] + lj * w[j, 0]
+            a1 = li * w[i, 1] + lj * w[j, 1]
+            a2 = li * w[i, 2] + lj * w[j, 2]
+            vc0 = v[i, 0] - v[j, 0] + (a1 * n2 - a2 * n1)
+            vc1 = v[i, 1] - v[j, 1] + (a2 * n0 - a0 * n2)
+            vc2 = v[i, 2] - v[j, 2] + (a0 * n1 - a1 * n0)
+            s_n = _normal_stiffness(law, delta, r_eff, kn, estar)
+            kt = kt_ratio * s_n
+            eta_t = 0.5 * (ce if law == 0 else de) * math.sqrt(m_eff * s_n)
+            ft0, ft1, ft2 = _tangential(vc0, vc1, vc2, n0, n1, n2, hist[p], fn, kt, eta_t, mu, dt)
+            f0 += -fn * n0 + ft0
+            f1 += -fn * n1 + ft1
+            f2 += -fn * n2 + ft2
+            # torque on i: (l_i n) x F_t
+            t0 += li * (n1 * ft2 - n2 * ft1)
+            t1 += li * (n2 * ft0 - n0 * ft2)
+            t2 += li * (n0 * ft1 - n1 * ft0)
+            ov = delta / (2.0 * min(r[i], r[j]))
+            if ov > mo:
+                mo = ov
+        f[i, 0] = f0
+        f[i, 1] = f1
+        f[i, 2] = f2
+        tq[i, 0] = t0
+        tq[i, 1] = t1
+        tq[i, 2] = t2
+        maxov[i] = mo
+
+
+@njit(**NJIT_PARALLEL)
+def _capillary_forces(x, r, start, nbr, gamma, cos_theta, volume, rupture, f):
+    """Add liquid-bridge attraction (dem.contact.capillary_force) for pairs closer than rupture."""
+    n = x.shape[0]
+    for i in prange(n):
+        f0 = 0.0
+        f1 = 0.0
+        f2 = 0.0
+        for p in range(start[i], start[i + 1]):
+            j = nbr[p]
+            d0 = x[j, 0] - x[i, 0]
+            d1 = x[j, 1] - x[i, 1]
+            d2 = x[j, 2] - x[i, 2]
+            dist = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+            rs = r[i] + r[j]
+            s = dist - rs
+            if s >= rupture:
+                continue
+            R = 2.0 * r[i] * r[j] / rs
+            S = max(s, 0.0) * math.sqrt(R / volume)
+            fc = 2.0 * math.pi * R * gamma * cos_theta / (1.0 + 2.1 * S + 10.0 * S * S)
+            inv = 1.0 / dist
+            f0 += fc * d0 * inv
+            f1 += fc * d1 * inv
+            f2 += fc * d2 * inv
+        f[i, 0] += f0
+        f[i, 1] += f1
+        f[i, 2] += f2
+
+
+# ---------------------------------------------------------------------------- walls
+@njit(**NJIT)
+def _wall_contact(xi, ri, planes, k, radii):
+    """(overlap, n0, n1, n2) of particle xi with wall k; n points from the particle into the wall.
+
+    Walls 0..P-1 are planes (point, inward normal), then cylinders (vertical, axis at x=y=0)."""
+    npl = planes.shape[0]
+    if k < npl:
+        gap = ((xi[0] - planes[k, 0]) * planes[k, 3] + (xi[1] - planes[k, 1]) * planes[k, 4]
+               + (xi[2] - planes[k, 2]) * planes[k, 5])
+        return ri - gap, -planes[k, 3], -planes[k, 4], -planes[k, 5]
+    R = radii[k - npl]
+    rho = math.sqrt(xi[0] * xi[0] + xi[1] * xi[1])
+    if rho == 0.0:
+        return ri - R, 1.0, 0.0, 0.0
+    return ri - (R - rho), xi[0] / rho, xi[1] / rho, 0.0
+
+
+@njit(**NJIT_PARALLEL)
+def _wall_forces_frictionless(x, v, r, m, active, planes, radii, law, kn, ce, estar, de, f,
+                              maxov):
+    """Add wall contact forces (the particles' own law, R* = r_i, m* = m_i)."""
+    n = x.shape[0]
+    nw = planes.shape[0] + radii.shape[0]
+    for i in prange(n):
+        if not active[i]:
+            continue
+        for k in range(nw):
+            delta, n0, n1, n2 = _wall_contact(x[i], r[i], planes, k, radii)
+            if delta <= 0.0:
+                continue
+            vn = -(v[i, 0] * n0 + v[i, 1] * n1 + v[i, 2] * n2)
+            fn = _normal_force(law, delta, vn, m[i], r[i], kn, ce, estar, de)
+            f[i, 0] -= fn * n0
+            f[i, 1] -= fn * n1
+            f[i, 2] -= fn * n2
+            ov = delta / (2.0 * r[i])
+            if ov > maxov[i]:
+                maxov[i] = ov
+
+
+@njit(**NJIT_PARALLEL)
+def _wall_forces_friction(x, v, w, r, m, active, planes, radii, law, kn, ce, estar, de,
+                          kt_ratio, mu, dt, hist_w, f, tq, maxov):
+    """Wall contacts with Cundall-Strack friction; hist_w (N, n_walls, 3)."""
+    n = x.shape[0]
+    nw = planes.shape[0] + radii.shape[0]
+    for i in prange(n):
+        if not active[i]:
+            continue
+        for k in range(nw):
+            delta, n0, n1, n2 = _wall_contact(x[i], r[i], planes, k, radii)
+            if delta <= 0.0:
+                hist_w[i, k, 0] = 0.0
+                hist_w[i, k, 1] = 0.0
+                hist_w[i, k, 2] = 0.0
+                continue
+            vn = -(v[i, 0] * n0 + v[i, 1] * n1 + v[i, 2] * n2)
+            fn = _normal_force(law, delta, vn, m[i], r[i], kn, ce, estar, de)
+            li = r[i] - 0.5 * delta
+            a0 = li * w[i, 0]
+            a1 = li * w[i, 1]
+            a2 = li * w[i, 2]
+            vc0 = v[i, 0] + (a1 * n2 - a2 * n1)
+            vc1 = v[i, 1] + (a2 * n0 - a0 * n2)
+            vc2 = v[i, 2] + (a0 * n1 - a1 * n0)
+            s_n = _normal_stiffness(law, delta, r[i], kn, estar)
+            kt = kt_ratio * s_n
+            eta_t = 0.5 * (ce if law == 0 else de) * math.sqrt(m[i] * s_n)
+            ft0, ft1, ft2 = _tangential(vc0, vc1, vc2, n0, n1, n2, hist_w[i, k], fn, kt, eta_t,
+                                        mu, dt)
+            f[i, 0] += -fn * n0 + ft0
+            f[i, 1] += -fn * n1 + ft1
+            f[i, 2] += -fn * n2 + ft2
+            tq[i, 0] += li * (n1 * ft2 - n2 * ft1)
+            tq[i, 1] += li * (n2 * ft0 - n0 * ft2)
+            tq[i, 2] += li * (n0 * ft1 - n1 * ft0)
+            ov = delta / (2.0 * r[i])
+            if ov > maxov[i]:
+                maxov[i] = ov
+
+
+# ---------------------------------------------------------------------------- integration
+@njit(**NJIT_PARALLEL)
+def _kick(v, f, inv_m, g, drag, half_dt, active):
+    """v += half_dt (f / m + g - drag v / m)."""
+    for i in prange(v.shape[0]):
+        if not active[i]:
+            continue
+        for c in range(3):
+            v[i, c] += half_dt * ((f[i, c] - drag * v[i, c]) * inv_m[i] + g[c])
+
+
+@njit(**NJIT_PARALLEL)
+def _kick_rot(w, tq, inv_I, half_dt, active):
+    """w += half_dt tq / I (spheres: no orientation to track)."""
+    for i in prange(w.shape[0]):
+        if not active[i]:
+            continue
+        for c in range(3):
+            w[i, c] += half_dt * tq[i, c] * inv_I[i]
+
+
+@njit(**NJIT_PARALLEL)
+def _drift(x, v, dt, active, x_ref, disp2):
+    """x += dt v; disp2[i] = |x - x_ref|^2 (for the Verlet-skin rebuild criterion)."""
+    for i in prange(x.shape[0]):
+        if not active[i]:
+            disp2[i] = 0.0
+            continue
+        s = 0.0
+        for c in range(3):
+            x[i, c] += dt * v[i, c]
+            d = x[i, c] - x_ref[i, c]
+            s += d * d
+        disp2[i] = s
+
+
+# ---------------------------------------------------------------------------- probes
+@njit(**NJIT)
+def _binned_mean_az(x, f, inv_m, active, axis_x, axis_y, surface_z, r_width, z_width, nr, nz,
+                    sums, counts):
+    """Per (r, z) bin: sum of the vertical contact acceleration f_z / m and the count.
+
+    r = horizontal distance from the axis, z measured down from surface_z; serial and in index
+    order, so the sums are reproducible to the last bit."""
+    sums[:, :] = 0.0
+    counts[:, :] = 0
+    for i in range(x.shape[0]):
+        if not active[i]:
+            continue
+        dz = surface_z - x[i, 2]
+        if dz < 0.0:
+            continue
+        kz = int(dz / z_width)
+        if kz >= nz:
+            continue
+        dx = x[i, 0] - axis_x
+        dy = x[i, 1] - axis_y
+        kr = int(math.sqrt(dx * dx + dy * dy) / r_width)
+        if kr >= nr:
+            continue
+        sums[kr, kz] += f[i, 2] * inv_m[i]
+        counts[kr, kz] += 1
+
+
+@njit(**NJIT_PARALLEL)
+def _elastic_energy(x, r, start, nbr, active, planes, radii, law, kn, estar):
+    """Elastic energy stored in the contacts [J] (pairs counted once, walls once)."""
+    n = x.shape[0]
+    e = np.zeros(n)
+    nw = planes.shape[0] + radii.shape[0]
+    for i in prange(n):
+        if not active[i]:
+            continue
+        s = 0.0
+        for p in range(start[i], start[i + 1]):
+            j = nbr[p]
+            d0 = x[j, 0] - x[i, 0]
+            d1 = x[j, 1] - x[i, 1]
+            d2 = x[j, 2] - x[i, 2]
+            rs = r[i] + r[j]
+            delta = rs - math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+            if delta > 0.0:
+                if law == 0:
+                    s += 0.25 * kn * delta * delta  # half of 1/2 k delta^2: each pair twice
+                else:
+                    s += 0.5 * (8.0 / 15.0) * estar * math.sqrt(r[i] * r[j] / rs) * delta ** 2.5
+        for k in range(nw):
+            delta, n0, n1, n2 = _wall_contact(x[i], r[i], planes, k, radii)
+            if delta > 0.0:
+                if law == 0:
+                    s += 0.5 * kn * delta * delta
+                else:
+                    s += (8.0 / 15.0) * estar * math.sqrt(r[i]) * delta ** 2.5
+        e[i] = s
+    return e.sum()
