@@ -507,6 +507,14 @@ def run_impact(sim: Simulation, stage: ImpactStage, progress: bool = False,
     pz = stage.position_m[2]
     if isinstance(pz, str):
         pz = surface_z + 0.5 * stage.diameter_m + _surface_offset(pz, stage.diameter_m)
+    # never start inside the bed: above every particle the projectile could touch
+    rp = 0.5 * stage.diameter_m
+    rho = np.hypot(s.x[:, 0] - stage.position_m[0], s.x[:, 1] - stage.position_m[1])
+    reach = rp + s.r
+    near = (rho < reach) & s.active
+    if near.any():
+        z_touch = s.x[near, 2] + np.sqrt(reach[near] ** 2 - rho[near] ** 2)
+        pz = max(pz, float(z_touch.max()) + 1e-3 * rp)
     pos = (stage.position_m[0], stage.position_m[1], pz)
     s.append(pos, stage.velocity_mps, 0.5 * stage.diameter_m, stage.mass_kg, PROJECTILE)
     sim._alloc()

@@ -1,0 +1,70 @@
+"""``dem``: check and run scenes. ``main(argv=None)`` returns the exit status (2: bad input)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from .engine import DemInstability, WallBreach
+from .scene import SceneError, load_scene
+
+__all__ = ["main"]
+
+
+def _parser():
+    p = argparse.ArgumentParser(prog="dem", description="A compact numba DEM for granular impacts")
+    sub = p.add_subparsers(dest="cmd", required=True, metavar="COMMAND")
+    c = sub.add_parser("check", help="validate a scene; print contact time, dt, steps, run time")
+    c.add_argument("scene", type=Path)
+    c.add_argument("--json", action="store_true")
+    c.add_argument("--no-calibrate", action="store_true", help="skip the timing sample")
+    r = sub.add_parser("run", help="run a scene's stages into a run folder")
+    r.add_argument("scene", type=Path)
+    r.add_argument("--out", type=Path, required=True)
+    r.add_argument("--from", dest="from_", type=Path, default=None, help="checkpoint to resume")
+    r.add_argument("--threads", type=int, default=None)
+    r.add_argument("--quiet", action="store_true")
+    return p
+
+
+def main(argv=None) -> int:
+    a = _parser().parse_args(argv)
+    try:
+        scene = load_scene(a.scene)
+        if a.cmd == "check":
+            from .run import check_scene
+
+            info = check_scene(scene, calibrate=not a.no_calibrate)
+            if a.json:
+                print(json.dumps(info, indent=2, default=float))
+            else:
+                print(f"{a.scene}: valid. contact time {info['contact_time_s']:.4g} s, dt "
+                      f"{info['dt_s']:.4g} s ({info['steps_per_contact']:.1f} steps per contact)")
+                print(f"  effects: {info['effects']}")
+                for s in info["stages"]:
+                    steps = s.get("steps", s.get("max_steps"))
+                    est = s["estimated_wall_s"]
+                    print(f"  {s['kind']}: {steps} steps x {s['particles']} particles"
+                          + (f", about {est:.3g} s" if est is not None else ""))
+            return 0
+        from .run import run_scene
+
+        summary = run_scene(scene, a.out, a.from_, progress=not a.quiet, threads=a.threads)
+        for s in summary["stages"]:
+            print(f"{s['kind']}: {s['steps']} steps in {s['wall_s']:.2f} s -> {a.out / s['file']}")
+        return 0
+    except SceneError as exc:
+        print(f"dem: error: {exc}", file=sys.stderr)
+        return 2
+    except (DemInstability, WallBreach) as exc:
+        print(f"dem: stopped: {exc}", file=sys.stderr)
+        return 3
+    except (ValueError, OSError) as exc:
+        print(f"dem: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
