@@ -305,6 +305,7 @@ class Simulation:
             self.hist = np.zeros((0, 3))
             self.hist_w = np.zeros((n, self.n_walls, 3))
         self.n_rebuilds = 0
+        self.row_cap = getattr(self, "row_cap", 48)
         self.rebuild()
         self.compute_forces()
 
@@ -327,20 +328,48 @@ class Simulation:
         if not act.any():
             self.start = np.zeros(s.n + 1, np.int64)
             self.nbr = np.zeros(0, np.int64)
+            self.wall_cand = np.zeros(0, np.int64)
             return
-        xa = s.x[act]
+        xa = s.x if act.all() else s.x[act]
         lo = xa.min(0) - 1e-9
         hi = xa.max(0) + 1e-9
         cell = 2 * float(s.r.max()) + self.reach
         ncell = np.maximum(1, np.minimum(((hi - lo) / cell).astype(np.int64), 256))
         cs, ci = K._build_cells(s.x, act, lo, cell, ncell)
-        start, nbr = K._build_neighbors(s.x, s.r, act, lo, cell, ncell, cs, ci, self.reach)
+        while True:
+            start, nbr, over = K._build_neighbors(s.x, s.r, act, lo, cell, ncell, cs, ci,
+                                                  self.reach, self.row_cap)
+            if over <= self.row_cap:
+                break
+            self.row_cap = int(over) + 16
         if self.friction:
             self.hist = K._remap_history(self.start, self.nbr, self.hist, start, nbr) \
                 if len(self.hist) else np.zeros((len(nbr), 3))
         self.start, self.nbr = start, nbr
+        if self.n_walls:
+            cand = self._wall_candidates(act)
+            if self.friction and hasattr(self, "wall_cand"):
+                # springs of particles that left every wall's reach are zero
+                keep = np.zeros(s.n, bool)
+                keep[cand] = True
+                self.hist_w[~keep] = 0.0
+            self.wall_cand = cand
         self.x_ref[:] = s.x
         self.n_rebuilds += 1
+
+    def _wall_candidates(self, act):
+        """Particles within the skin of some wall (vectorised; the wall kernels visit only
+        these until the next rebuild)."""
+        s = self.state
+        near = np.zeros(s.n, bool)
+        lim = s.r + self.skin
+        for p in self.planes:
+            near |= (s.x - p[:3]) @ p[3:] < lim
+        if len(self.radii):
+            rho = np.hypot(s.x[:, 0], s.x[:, 1])
+            for R in self.radii:
+                near |= (R - rho) < lim
+        return np.nonzero(near & act)[0]
 
     def compute_forces(self):
         s = self.state
@@ -351,7 +380,7 @@ class Simulation:
                                     fr.tangential_stiffness_ratio, fr.mu_pp, self.dt, self.hist,
                                     self.f, self.tq, self.maxov)
             if self.n_walls:
-                K._wall_forces_friction(s.x, s.v, s.w, s.r, s.m, s.active, self.planes,
+                K._wall_forces_friction(s.x, s.v, s.w, s.r, s.m, self.wall_cand, self.planes,
                                         self.radii, self.law, self.kn, self.ce, self.estar,
                                         self.de, fr.tangential_stiffness_ratio, fr.mu_pw,
                                         self.dt, self.hist_w, self.f, self.tq, self.maxov)
@@ -360,7 +389,7 @@ class Simulation:
                                         self.kn, self.ce, self.estar, self.de, self.f,
                                         self.maxov)
             if self.n_walls:
-                K._wall_forces_frictionless(s.x, s.v, s.r, s.m, s.active, self.planes,
+                K._wall_forces_frictionless(s.x, s.v, s.r, s.m, self.wall_cand, self.planes,
                                             self.radii, self.law, self.kn, self.ce, self.estar,
                                             self.de, self.f, self.maxov)
         if self.cohesion:

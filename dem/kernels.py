@@ -61,15 +61,24 @@ def _build_cells(x, active, lo, cell, ncell):
 
 
 @njit(**NJIT_PARALLEL)
-def _build_neighbors(x, r, active, lo, cell, ncell, cell_start, cell_items, reach):
-    """Full neighbour list: j in row i when |x_i - x_j| < r_i + r_j + reach."""
+def _build_neighbors(x, r, active, lo, cell, ncell, cell_start, cell_items, reach, cap):
+    """Full neighbour list: j in row i when |x_i - x_j| < r_i + r_j + reach.
+
+    One pass into a (N, cap) scratch table, then compacted to CSR. Returns (start, nbr,
+    overflow); overflow > 0 means some row had more than ``cap`` entries (call again with a
+    larger cap)."""
     n = x.shape[0]
+    table = np.empty((n, cap), np.int64)
     counts = np.zeros(n + 1, np.int64)
+    over = np.zeros(n, np.int64)
     for i in prange(n):
         if not active[i]:
             continue
         cx, cy, cz = _cell_of(x[i], lo, cell, ncell)
         c_n = 0
+        xi0 = x[i, 0]
+        xi1 = x[i, 1]
+        xi2 = x[i, 2]
         for dz in range(-1, 2):
             z = cz + dz
             if z < 0 or z >= ncell[2]:
@@ -88,46 +97,33 @@ def _build_neighbors(x, r, active, lo, cell, ncell, cell_start, cell_items, reac
                         if j == i:
                             continue
                         cut = r[i] + r[j] + reach
-                        d0 = x[j, 0] - x[i, 0]
-                        d1 = x[j, 1] - x[i, 1]
-                        d2 = x[j, 2] - x[i, 2]
+                        d0 = x[j, 0] - xi0
+                        d1 = x[j, 1] - xi1
+                        d2 = x[j, 2] - xi2
                         if d0 * d0 + d1 * d1 + d2 * d2 < cut * cut:
+                            if c_n < cap:
+                                table[i, c_n] = j
                             c_n += 1
+        if c_n > cap:
+            over[i] = c_n
+            c_n = cap
+        # insertion sort of the row (short rows; no allocation)
+        for a in range(1, c_n):
+            key = table[i, a]
+            b = a - 1
+            while b >= 0 and table[i, b] > key:
+                table[i, b + 1] = table[i, b]
+                b -= 1
+            table[i, b + 1] = key
         counts[i + 1] = c_n
     for i in range(n):
         counts[i + 1] += counts[i]
     nbr = np.empty(counts[n], np.int64)
     for i in prange(n):
-        if not active[i]:
-            continue
-        cx, cy, cz = _cell_of(x[i], lo, cell, ncell)
-        p = counts[i]
-        for dz in range(-1, 2):
-            z = cz + dz
-            if z < 0 or z >= ncell[2]:
-                continue
-            for dy in range(-1, 2):
-                y = cy + dy
-                if y < 0 or y >= ncell[1]:
-                    continue
-                for dx in range(-1, 2):
-                    xx = cx + dx
-                    if xx < 0 or xx >= ncell[0]:
-                        continue
-                    c = (z * ncell[1] + y) * ncell[0] + xx
-                    for k in range(cell_start[c], cell_start[c + 1]):
-                        j = cell_items[k]
-                        if j == i:
-                            continue
-                        cut = r[i] + r[j] + reach
-                        d0 = x[j, 0] - x[i, 0]
-                        d1 = x[j, 1] - x[i, 1]
-                        d2 = x[j, 2] - x[i, 2]
-                        if d0 * d0 + d1 * d1 + d2 * d2 < cut * cut:
-                            nbr[p] = j
-                            p += 1
-        nbr[counts[i]:counts[i + 1]] = np.sort(nbr[counts[i]:counts[i + 1]])
-    return counts, nbr
+        a = counts[i]
+        for q in range(counts[i + 1] - a):
+            nbr[a + q] = table[i, q]
+    return counts, nbr, over.max()
 
 
 @njit(**NJIT_PARALLEL)
@@ -366,14 +362,13 @@ def _wall_contact(xi, ri, planes, k, radii):
 
 
 @njit(**NJIT_PARALLEL)
-def _wall_forces_frictionless(x, v, r, m, active, planes, radii, law, kn, ce, estar, de, f,
+def _wall_forces_frictionless(x, v, r, m, cand, planes, radii, law, kn, ce, estar, de, f,
                               maxov):
-    """Add wall contact forces (the particles' own law, R* = r_i, m* = m_i)."""
-    n = x.shape[0]
+    """Add wall contact forces (the particles' own law, R* = r_i, m* = m_i) for the
+    candidates ``cand`` (particles within the skin of a wall at the last rebuild)."""
     nw = planes.shape[0] + radii.shape[0]
-    for i in prange(n):
-        if not active[i]:
-            continue
+    for q in prange(cand.shape[0]):
+        i = cand[q]
         for k in range(nw):
             delta, n0, n1, n2 = _wall_contact(x[i], r[i], planes, k, radii)
             if delta <= 0.0:
@@ -389,14 +384,13 @@ def _wall_forces_frictionless(x, v, r, m, active, planes, radii, law, kn, ce, es
 
 
 @njit(**NJIT_PARALLEL)
-def _wall_forces_friction(x, v, w, r, m, active, planes, radii, law, kn, ce, estar, de,
+def _wall_forces_friction(x, v, w, r, m, cand, planes, radii, law, kn, ce, estar, de,
                           kt_ratio, mu, dt, hist_w, f, tq, maxov):
-    """Wall contacts with Cundall-Strack friction; hist_w (N, n_walls, 3)."""
-    n = x.shape[0]
+    """Wall contacts with Cundall-Strack friction for the candidates; hist_w (N, n_walls, 3)
+    (a particle that leaves the candidate list is out of reach: its springs are zero)."""
     nw = planes.shape[0] + radii.shape[0]
-    for i in prange(n):
-        if not active[i]:
-            continue
+    for q in prange(cand.shape[0]):
+        i = cand[q]
         for k in range(nw):
             delta, n0, n1, n2 = _wall_contact(x[i], r[i], planes, k, radii)
             if delta <= 0.0:
