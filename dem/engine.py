@@ -34,7 +34,8 @@ from .contact import (
 from .scene import ImpactStage, PourStage, Scene, _surface_offset
 
 __all__ = ["State", "Simulation", "DemInstability", "WallBreach", "contact_time", "time_step",
-           "bed_surface", "pour_positions", "run_stage", "save_checkpoint", "load_checkpoint",
+           "bed_surface", "pour_positions", "run_stage", "add_projectile", "run_with_probes",
+           "save_checkpoint", "load_checkpoint",
            "BED", "PROJECTILE"]
 
 BED = 0
@@ -245,11 +246,14 @@ class Simulation:
         Instability threshold: overlap / diameter [-].
     check_every : int
         Steps between stability and wall checks.
+    reorder : bool
+        Sort the particles in memory by cell at every rebuild (locality). ``state.ids`` keeps
+        each particle's identity; ``perm`` maps current indices to the order given.
     """
 
     def __init__(self, scene: Scene, state: State, dt: float | None = None,
                  skin: float | None = None, threads: int | None = None,
-                 max_overlap: float = 0.1, check_every: int = 20):
+                 max_overlap: float = 0.1, check_every: int = 20, reorder: bool = True):
         self.scene = scene
         self.state = state
         self.dt = float(dt if dt is not None else time_step(scene))
@@ -258,6 +262,7 @@ class Simulation:
             numba.set_num_threads(int(threads))
         self.max_overlap = max_overlap
         self.check_every = check_every
+        self.reorder = reorder
         c = scene.contact
         self.law = 0 if c.law == "hooke" else 1
         self.kn = c.stiffness_Npm if c.law == "hooke" else 0.0
@@ -306,6 +311,7 @@ class Simulation:
             self.hist_w = np.zeros((n, self.n_walls, 3))
         self.n_rebuilds = 0
         self.row_cap = getattr(self, "row_cap", 48)
+        self.perm = np.arange(n)  # current index -> index in the state as given
         self.rebuild()
         self.compute_forces()
 
@@ -323,6 +329,7 @@ class Simulation:
                 "gravity": bool(np.any(self.g)), "probes": sorted(self.scene.probes)}
 
     def rebuild(self):
+        """Cell list -> (reorder particles by cell) -> Verlet list -> wall candidates."""
         s = self.state
         act = s.active
         if not act.any():
@@ -336,19 +343,32 @@ class Simulation:
         cell = 2 * float(s.r.max()) + self.reach
         ncell = np.maximum(1, np.minimum(((hi - lo) / cell).astype(np.int64), 256))
         cs, ci = K._build_cells(s.x, act, lo, cell, ncell)
+        old_start = self.start
+        old_nbr_ids = s.ids[self.nbr] if self.friction and len(self.nbr) else None
+        old_row = np.arange(s.n)
+        if self.reorder:
+            order = np.concatenate([ci, np.nonzero(~act)[0]]) if not act.all() else ci
+            if not np.array_equal(order, old_row):
+                self._permute(order)
+                old_row = order
+            ci = np.arange(len(ci), dtype=np.int64)
+            act = s.active
         while True:
-            start, nbr, over = K._build_neighbors(s.x, s.r, act, lo, cell, ncell, cs, ci,
+            start, nbr, over = K._build_neighbors(s.x, s.r, s.ids, act, lo, cell, ncell, cs, ci,
                                                   self.reach, self.row_cap)
             if over <= self.row_cap:
                 break
             self.row_cap = int(over) + 16
         if self.friction:
-            self.hist = K._remap_history(self.start, self.nbr, self.hist, start, nbr) \
-                if len(self.hist) else np.zeros((len(nbr), 3))
+            if old_nbr_ids is not None and len(self.hist):
+                self.hist = K._remap_history(old_start, old_nbr_ids, self.hist, old_row, start,
+                                             s.ids[nbr])
+            else:
+                self.hist = np.zeros((len(nbr), 3))
         self.start, self.nbr = start, nbr
         if self.n_walls:
             cand = self._wall_candidates(act)
-            if self.friction and hasattr(self, "wall_cand"):
+            if self.friction:
                 # springs of particles that left every wall's reach are zero
                 keep = np.zeros(s.n, bool)
                 keep[cand] = True
@@ -356,6 +376,19 @@ class Simulation:
             self.wall_cand = cand
         self.x_ref[:] = s.x
         self.n_rebuilds += 1
+
+    #: per-particle arrays of the Simulation that move with the particles
+    _PER_PARTICLE = ("f", "maxov", "disp2", "inv_m", "x_ref", "tq", "inv_I", "hist_w")
+
+    def _permute(self, order):
+        """Reorder every per-particle array (state and engine) by ``order`` (new i <- old)."""
+        s = self.state
+        for name in ("x", "v", "w", "r", "m", "ids", "kind", "active"):
+            setattr(s, name, np.ascontiguousarray(getattr(s, name)[order]))
+        for name in self._PER_PARTICLE:
+            if hasattr(self, name):
+                setattr(self, name, np.ascontiguousarray(getattr(self, name)[order]))
+        self.perm = self.perm[order]
 
     def _wall_candidates(self, act):
         """Particles within the skin of some wall (vectorised; the wall kernels visit only
@@ -498,7 +531,7 @@ def _progress(total, desc, enabled):
     from tqdm.auto import tqdm
 
     return tqdm(total=total, desc=desc, unit="step", unit_scale=True, disable=not enabled,
-                leave=False)
+                leave=False, mininterval=2.0)
 
 
 def run_pour(sim: Simulation, stage: PourStage, progress: bool = False) -> dict:
@@ -524,11 +557,9 @@ def run_pour(sim: Simulation, stage: PourStage, progress: bool = False) -> dict:
     return info
 
 
-def run_impact(sim: Simulation, stage: ImpactStage, progress: bool = False,
-               surface_z: float | None = None) -> tuple[dict, Probes]:
-    """Add the projectile and run for the stage's duration, sampling the declared probes."""
+def add_projectile(sim: Simulation, stage: ImpactStage, surface_z: float | None = None):
+    """Place the stage's projectile above the bed (never inside it); returns (position, z_s)."""
     s = sim.state
-    scene = sim.scene
     bed = s.kind == BED
     if surface_z is None:
         surface_z = bed_surface(s.x[bed & s.active], s.r[bed & s.active],
@@ -545,17 +576,29 @@ def run_impact(sim: Simulation, stage: ImpactStage, progress: bool = False,
         z_touch = s.x[near, 2] + np.sqrt(reach[near] ** 2 - rho[near] ** 2)
         pz = max(pz, float(z_touch.max()) + 1e-3 * rp)
     pos = (stage.position_m[0], stage.position_m[1], pz)
-    s.append(pos, stage.velocity_mps, 0.5 * stage.diameter_m, stage.mass_kg, PROJECTILE)
+    s.append(pos, stage.velocity_mps, rp, stage.mass_kg, PROJECTILE)
     sim._alloc()
+    return pos, surface_z
+
+
+def run_with_probes(sim: Simulation, n_steps: int, axis_xy, surface_z: float,
+                    progress: bool = False, desc: str = "run") -> tuple[dict, Probes]:
+    """Run ``n_steps``, sampling the scene's declared probes (none declared: no callback).
+
+    binned_peak bins are centred on the vertical axis through ``axis_xy`` [m] with z measured
+    down from ``surface_z`` [m]; times in the probes are from the start of this run."""
+    s = sim.state
+    scene = sim.scene
     probes = Probes()
     bp = scene.probes.get("binned_peak")
     en = scene.probes.get("energy")
     sn = scene.probes.get("snapshots")
+    ax, ay = float(axis_xy[0]), float(axis_xy[1])
     if bp is not None:
         d = scene.particles.diameter_m
         rw, zw = bp.r_width_m or d, bp.z_width_m or 2 * d
         probes.binned = {
-            "axis_xy_m": list(pos[:2]), "surface_z_m": surface_z, "r_width_m": rw,
+            "axis_xy_m": [ax, ay], "surface_z_m": surface_z, "r_width_m": rw,
             "z_width_m": zw, "max_up": np.full((bp.r_bins, bp.z_bins), -np.inf),
             "max_down": np.full((bp.r_bins, bp.z_bins), -np.inf),
             "t_up": np.zeros((bp.r_bins, bp.z_bins)), "t_down": np.zeros((bp.r_bins, bp.z_bins)),
@@ -572,7 +615,7 @@ def run_impact(sim: Simulation, stage: ImpactStage, progress: bool = False,
         st = sm.state
         if bp is not None and st.step % bp.every == 0:
             b = probes.binned
-            K._binned_mean_az(st.x, sm.f, sm.inv_m, st.active, pos[0], pos[1], surface_z, rw, zw,
+            K._binned_mean_az(st.x, sm.f, sm.inv_m, st.active, ax, ay, surface_z, rw, zw,
                               bp.r_bins, bp.z_bins, sums, counts)
             with np.errstate(invalid="ignore", divide="ignore"):
                 mean = np.where(counts > 0, sums / np.maximum(counts, 1), np.nan)
@@ -599,20 +642,28 @@ def run_impact(sim: Simulation, stage: ImpactStage, progress: bool = False,
             probes.snapshots.append((st.t, st.x.copy()))
         return False
 
-    n = int(math.ceil(stage.duration_s / sim.dt))
-    bar = _progress(n, "impact", progress)
+    bar = _progress(n_steps, desc, progress)
     t0 = time.perf_counter()
-    sim.run(n, cb if cb_every else None, cb_every, bar)
+    sim.run(n_steps, cb if cb_every else None, cb_every, bar)
+    wall = time.perf_counter() - t0
     bar.close()
     if probes.binned is not None:
         b = probes.binned
         b["count_mean"] = b["count_mean"] / max(1, b["n_samples"])
         b["axis_t"] = np.array(b["axis_t"])
         b["axis_series"] = np.array(b["axis_series"]).reshape(len(b["axis_t"]), -1)
-    info = {"wall_s": time.perf_counter() - t0, "steps": n, "t_s": s.t,
-            "surface_z_m": surface_z, "projectile_start_m": list(pos),
-            "particle_steps_per_s": s.n * n / max(time.perf_counter() - t0, 1e-12),
-            "escaped": s.escaped}
+    info = {"wall_s": wall, "steps": n_steps, "t_s": s.t,
+            "particle_steps_per_s": s.n * n_steps / max(wall, 1e-12), "escaped": s.escaped}
+    return info, probes
+
+
+def run_impact(sim: Simulation, stage: ImpactStage, progress: bool = False,
+               surface_z: float | None = None) -> tuple[dict, Probes]:
+    """Add the projectile and run for the stage's duration, sampling the declared probes."""
+    pos, surface_z = add_projectile(sim, stage, surface_z)
+    n = int(math.ceil(stage.duration_s / sim.dt))
+    info, probes = run_with_probes(sim, n, pos[:2], surface_z, progress, "impact")
+    info.update(surface_z_m=surface_z, projectile_start_m=list(pos))
     return info, probes
 
 
@@ -641,7 +692,7 @@ def save_checkpoint(path, sim: Simulation, meta: dict | None = None) -> Path:
     arrays = dict(x=s.x, v=s.v, w=s.w, r=s.r, m=s.m, ids=s.ids, kind=s.kind, active=s.active,
                   f=sim.f, scene_toml=np.array(sim.scene.source), meta=np.array(json.dumps(doc)))
     if sim.friction:
-        arrays.update(tq=sim.tq, nbr_start=sim.start, nbr=sim.nbr, hist=sim.hist,
+        arrays.update(tq=sim.tq, nbr_start=sim.start, nbr_ids=s.ids[sim.nbr], hist=sim.hist,
                       hist_w=sim.hist_w)
     fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz")
     os.close(fd)
@@ -671,10 +722,12 @@ def load_checkpoint(path, scene: Scene, **sim_kw) -> Simulation:
                int(meta["step"]), int(meta["escaped"]), float(meta["escaped_energy_J"]))
     sim_kw.setdefault("dt", float(meta["dt_s"]))
     sim = Simulation(scene, st, **sim_kw)
-    sim.f[:] = z["f"]
+    p = sim.perm  # the construction may have reordered the particles
+    sim.f[:] = z["f"][p]
     if sim.friction:
-        sim.tq[:] = z["tq"]
-        sim.hist = K._remap_history(z["nbr_start"], z["nbr"], z["hist"], sim.start, sim.nbr)
-        sim.hist_w[:] = z["hist_w"]
+        sim.tq[:] = z["tq"][p]
+        sim.hist = K._remap_history(z["nbr_start"], z["nbr_ids"], z["hist"], p, sim.start,
+                                    sim.state.ids[sim.nbr])
+        sim.hist_w[:] = z["hist_w"][p]
     sim.meta = meta
     return sim

@@ -61,8 +61,10 @@ def _build_cells(x, active, lo, cell, ncell):
 
 
 @njit(**NJIT_PARALLEL)
-def _build_neighbors(x, r, active, lo, cell, ncell, cell_start, cell_items, reach, cap):
-    """Full neighbour list: j in row i when |x_i - x_j| < r_i + r_j + reach.
+def _build_neighbors(x, r, ids, active, lo, cell, ncell, cell_start, cell_items, reach, cap):
+    """Full neighbour list: j in row i when |x_i - x_j| < r_i + r_j + reach, each row sorted
+    by the neighbours' ids (so that the order of summation does not depend on the order of
+    the particles in memory).
 
     One pass into a (N, cap) scratch table, then compacted to CSR. Returns (start, nbr,
     overflow); overflow > 0 means some row had more than ``cap`` entries (call again with a
@@ -107,14 +109,15 @@ def _build_neighbors(x, r, active, lo, cell, ncell, cell_start, cell_items, reac
         if c_n > cap:
             over[i] = c_n
             c_n = cap
-        # insertion sort of the row (short rows; no allocation)
+        # insertion sort of the row by id (short rows; no allocation)
         for a in range(1, c_n):
-            key = table[i, a]
+            item = table[i, a]
+            key = ids[item]
             b = a - 1
-            while b >= 0 and table[i, b] > key:
+            while b >= 0 and ids[table[i, b]] > key:
                 table[i, b + 1] = table[i, b]
                 b -= 1
-            table[i, b + 1] = key
+            table[i, b + 1] = item
         counts[i + 1] = c_n
     for i in range(n):
         counts[i + 1] += counts[i]
@@ -127,18 +130,22 @@ def _build_neighbors(x, r, active, lo, cell, ncell, cell_start, cell_items, reac
 
 
 @njit(**NJIT_PARALLEL)
-def _remap_history(old_start, old_nbr, old_hist, new_start, new_nbr):
-    """Carry tangential springs over to a rebuilt list (rows sorted: a merge per row)."""
+def _remap_history(old_start, old_nbr_ids, old_hist, old_row, new_start, new_nbr_ids):
+    """Carry tangential springs over to a rebuilt list: new row i was row old_row[i] of the
+    old list (-1: none); entries are matched by neighbour id (rows sorted by id: a merge)."""
     n = new_start.shape[0] - 1
-    hist = np.zeros((new_nbr.shape[0], 3))
+    hist = np.zeros((new_nbr_ids.shape[0], 3))
     for i in prange(n):
-        a = old_start[i]
-        a_end = old_start[i + 1]
+        o = old_row[i]
+        if o < 0 or o >= old_start.shape[0] - 1:
+            continue
+        a = old_start[o]
+        a_end = old_start[o + 1]
         for p in range(new_start[i], new_start[i + 1]):
-            j = new_nbr[p]
-            while a < a_end and old_nbr[a] < j:
+            j = new_nbr_ids[p]
+            while a < a_end and old_nbr_ids[a] < j:
                 a += 1
-            if a < a_end and old_nbr[a] == j:
+            if a < a_end and old_nbr_ids[a] == j:
                 hist[p, 0] = old_hist[a, 0]
                 hist[p, 1] = old_hist[a, 1]
                 hist[p, 2] = old_hist[a, 2]

@@ -163,7 +163,8 @@ def test_cell_list_forces_equal_brute_force(rng, law):
     sim = Simulation(sc, State.new(x, r, m, v=v))
     ref = naive_forces(x, v, r, m, sim.law, sim.kn, sim.ce, sim.estar, sim.de)
     assert np.abs(ref).max() > 0
-    np.testing.assert_allclose(sim.f, ref, rtol=1e-10, atol=1e-9 * np.abs(ref).max())
+    # sim.f[i] belongs to particle sim.perm[i] of the state as given (reordered by cell)
+    np.testing.assert_allclose(sim.f, ref[sim.perm], rtol=1e-10, atol=1e-9 * np.abs(ref).max())
 
 
 def test_sphere_resting_on_a_plane_overlaps_mg_over_k():
@@ -264,7 +265,7 @@ def test_capillary_forces_match_brute_force(rng):
                        damping_factor_hooke(0.9),
                        cohesion=(c.surface_tension_Npm, math.cos(c.contact_angle_rad),
                                  c.bridge_volume_m3, c.rupture_distance_m))
-    np.testing.assert_allclose(sim.f, ref, rtol=1e-10, atol=1e-12 * np.abs(ref).max())
+    np.testing.assert_allclose(sim.f, ref[sim.perm], rtol=1e-10, atol=1e-12 * np.abs(ref).max())
 
 
 @pytest.mark.parametrize("fric", [None, {"mu_pp": 0.5, "mu_pw": 0.3}])
@@ -282,9 +283,11 @@ def test_restart_from_a_checkpoint_continues_identically(tmp_path, rng, fric):
     b = load_checkpoint(path, sc)
     b.run(3000)
     assert b.state.step == a.state.step
-    np.testing.assert_array_equal(b.state.x, a.state.x)
-    np.testing.assert_array_equal(b.state.v, a.state.v)
-    np.testing.assert_array_equal(b.state.w, a.state.w)
+    # the particles may sit in another order in memory (reordered by cell at each rebuild)
+    ia, ib = np.argsort(a.state.ids), np.argsort(b.state.ids)
+    np.testing.assert_array_equal(b.state.x[ib], a.state.x[ia])
+    np.testing.assert_array_equal(b.state.v[ib], a.state.v[ia])
+    np.testing.assert_array_equal(b.state.w[ib], a.state.w[ia])
 
 
 def test_instability_names_step_time_particle_and_a_smaller_dt():
@@ -304,7 +307,8 @@ def test_leaving_through_a_wall_is_an_error_and_the_open_top_counts():
                    v=np.array([[0, 0, 10.0], [0, 0, 0.0]]))
     sim = Simulation(sc, st, check_every=1)
     sim.run(5000)
-    assert st.escaped == 1 and not st.active[0] and st.active[1]
+    by_id = st.active[np.argsort(st.ids)]
+    assert st.escaped == 1 and not by_id[0] and by_id[1]
     sc2 = scene(walls=[plane], dt=1e-4)
     st2 = State.new(np.array([[0, 0, 0.006]]), np.array([D / 2]), np.array([M]),
                     v=np.array([[0, 0, -200.0]]))
@@ -322,7 +326,7 @@ def test_results_do_not_depend_on_the_thread_count(rng):
         sim = Simulation(sc, State.new(x.copy(), np.full(64, D / 2), np.full(64, M), v=v.copy()),
                          threads=threads)
         sim.run(500)
-        out.append(sim.state.x.copy())
+        out.append(sim.state.x[np.argsort(sim.state.ids)].copy())
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
     np.testing.assert_array_equal(out[0], out[1])
 
