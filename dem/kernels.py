@@ -333,11 +333,12 @@ def _capillary_forces(x, r, start, nbr, gamma, cos_theta, volume, rupture, f):
             d0 = x[j, 0] - x[i, 0]
             d1 = x[j, 1] - x[i, 1]
             d2 = x[j, 2] - x[i, 2]
-            dist = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+            dist2 = d0 * d0 + d1 * d1 + d2 * d2
             rs = r[i] + r[j]
-            s = dist - rs
-            if s >= rupture:
+            if dist2 >= (rs + rupture) * (rs + rupture):
                 continue
+            dist = math.sqrt(dist2)
+            s = dist - rs
             R = 2.0 * r[i] * r[j] / rs
             S = max(s, 0.0) * math.sqrt(R / volume)
             fc = 2.0 * math.pi * R * gamma * cos_theta / (1.0 + 2.1 * S + 10.0 * S * S)
