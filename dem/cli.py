@@ -26,13 +26,23 @@ def _parser():
     r.add_argument("--from", dest="from_", type=Path, default=None, help="checkpoint to resume")
     r.add_argument("--threads", type=int, default=None)
     r.add_argument("--quiet", action="store_true")
+    q = sub.add_parser("reproduce", help="the paper's DEM: bed, impacts on Dask, fits, report")
+    q.add_argument("--preset", default="quick", help="quick, paper, or a preset TOML file")
+    q.add_argument("--out", type=Path, required=True, help="run folder (resumable)")
+    q.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
+    q.add_argument("--workers", type=int, default=None, help="local workers (default: cores)")
+    q.add_argument("--report", type=Path, default=None, help="report folder (default reports/dem_PRESET)")
+    q.add_argument("--quiet", action="store_true")
+    f = sub.add_parser("fit", help="refit the stored impacts of a run folder")
+    f.add_argument("run_dir", type=Path)
+    f.add_argument("--out", type=Path, required=True, help="attenuation.json to write")
     return p
 
 
 def main(argv=None) -> int:
     a = _parser().parse_args(argv)
     try:
-        scene = load_scene(a.scene)
+        scene = load_scene(a.scene) if a.cmd in ("check", "run") else None
         if a.cmd == "check":
             from .run import check_scene
 
@@ -48,6 +58,23 @@ def main(argv=None) -> int:
                     est = s["estimated_wall_s"]
                     print(f"  {s['kind']}: {steps} steps x {s['particles']} particles"
                           + (f", about {est:.3g} s" if est is not None else ""))
+            return 0
+        if a.cmd == "reproduce":
+            from .reproduce import reproduce
+
+            summary = reproduce(a.preset, a.out, a.scheduler, a.workers, not a.quiet, a.report)
+            law = summary["law"]["parameters"]
+            print("  ".join(f"{k} = {v['value']:.4g} +/- {v['stderr']:.2g}" for k, v in law.items()))
+            if summary["ensemble"]["failed"]:
+                for fl in summary["ensemble"]["failed"]:
+                    print(f"dem: impact failed: {fl['path']}: {fl['error']}", file=sys.stderr)
+            print(f"attenuation: {summary['attenuation']}\nreport: {summary['report']}")
+            return 1 if summary["ensemble"]["failed"] else 0
+        if a.cmd == "fit":
+            from .reproduce import refit
+
+            out = refit(a.run_dir, a.out)
+            print(f"attenuation: {out['attenuation']}")
             return 0
         from .run import run_scene
 

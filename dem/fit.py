@@ -1,0 +1,194 @@
+"""Attenuation fits (paper, Eqs. alpha_peak(Z), beta(Z), alpha_peak(Z,r)) with lmfit.
+
+From an ensemble of impacts: per speed, the mean and standard error over the impacts of
+alpha~(r~, z~) = alpha_peak(r, z) / (V / T), T = sqrt(D / g) (paper, Eq.
+dimensionless_alpha_peak), where alpha_peak is the downward peak of the particle-averaged
+vertical contact acceleration in each bin (r bins of width d, z bins of width 2 d measured down
+from the bed surface; bin centres r~ = j + 1/2, z~ = 2k + 1).
+
+- axis: ln alpha~(0, z~) = ln alpha0 - gamma1 ln z~ over the z~ range, weighted by the
+  standard errors (in log space: well conditioned, alpha0 and gamma1 with their covariance);
+- radial: alpha~(r~, z~) = A exp(-beta r~^2) at each depth for r~ <= r_max;
+- beta: ln beta = ln beta0 - gamma2 ln z~ over the z~ range, weighted by the errors of beta.
+
+The two groups (alpha0, gamma1) and (beta0, gamma2) come from separate fits: their cross
+covariance is set to zero.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import lmfit
+import numpy as np
+from scipy.constants import g as STANDARD_GRAVITY_MPS2
+
+__all__ = ["EnsembleProfiles", "load_impacts", "ensemble_profiles", "fit_power_law",
+           "fit_gaussian", "fit_attenuation", "AttenuationFit"]
+
+
+def load_impacts(run_dir) -> list[dict]:
+    """Every impact_*.npz of a run folder, as dicts of arrays."""
+    out = []
+    for p in sorted(Path(run_dir).glob("impact_*.npz")):
+        with np.load(p) as z:
+            out.append({k: z[k] for k in z.files} | {"file": p.name})
+    return out
+
+
+@dataclass
+class EnsembleProfiles:
+    """alpha~ per speed: mean and standard error over impacts, shape (r bins, z bins)."""
+
+    speed_mps: float
+    n_impacts: int
+    r_tilde: np.ndarray
+    z_tilde: np.ndarray
+    mean: np.ndarray
+    sem: np.ndarray
+    axis_t_tilde: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    axis_mean: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+
+
+def ensemble_profiles(impacts: list[dict], diameter_m: float, projectile_diameter_m: float,
+                      g: float = STANDARD_GRAVITY_MPS2) -> dict[float, EnsembleProfiles]:
+    """Normalise and average the impacts of each speed (paper, Eqs. dimensionless_r_and_Z and
+    dimensionless_alpha_peak)."""
+    T = math.sqrt(projectile_diameter_m / g)
+    out = {}
+    for v in sorted({float(i["speed_mps"]) for i in impacts}, reverse=True):
+        sel = [i for i in impacts if float(i["speed_mps"]) == v]
+        a = np.stack([np.where(np.isfinite(i["max_down"]), i["max_down"], np.nan) for i in sel])
+        a = a / (v / T)
+        rw = float(sel[0]["r_width_m"]) / diameter_m
+        zw = float(sel[0]["z_width_m"]) / diameter_m
+        nr, nz = a.shape[1:]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            mean = np.nanmean(a, 0)
+            n = np.sum(np.isfinite(a), 0)
+            sem = np.nanstd(a, 0, ddof=1) / np.sqrt(np.maximum(n, 1)) if len(sel) > 1 \
+                else np.full_like(mean, np.nan)
+        ax_t = np.asarray(sel[0].get("axis_t", np.zeros(0)), float) / T
+        series = [np.asarray(i["axis_series"], float) for i in sel
+                  if np.asarray(i.get("axis_series", [])).size]
+        m = min((len(s) for s in series), default=0)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # empty bins stay NaN
+            ax = np.nanmean(np.stack([s[:m] for s in series]), 0) / (v / T) if m \
+                else np.zeros((0, nz))
+        out[v] = EnsembleProfiles(v, len(sel), (np.arange(nr) + 0.5) * rw,
+                                  (np.arange(nz) + 0.5) * zw, mean, sem, ax_t[:m], ax)
+    return out
+
+
+def _bound_warnings(res) -> list[str]:
+    return [f"{p.name} at a bound ({p.value:.4g})" for p in res.params.values()
+            if p.vary and (np.isclose(p.value, p.min) or np.isclose(p.value, p.max))]
+
+
+def fit_power_law(z, y, y_err, z_range=(10.0, 20.0)):
+    """y = c z^-gamma fitted as ln y = ln c - gamma ln z, weights y / y_err.
+
+    Returns (c, gamma, cov (2 x 2) of (c, gamma), lmfit result, mask used)."""
+    z, y, e = (np.asarray(a, float) for a in (z, y, y_err))
+    m = (z > z_range[0]) & (z < z_range[1]) & np.isfinite(y) & (y > 0)
+    if m.sum() < 3:
+        raise ValueError(f"fewer than 3 points with {z_range[0]} < z~ < {z_range[1]}")
+    e = np.where(np.isfinite(e) & (e > 0), e, np.nan)
+    w = np.where(np.isfinite(e[m]), y[m] / e[m], np.nan)
+    if np.all(np.isnan(w)):
+        w = np.ones(m.sum())
+    w = np.where(np.isnan(w), np.nanmedian(w), w)
+    lz, ly = np.log(z[m]), np.log(y[m])
+    p = lmfit.Parameters()
+    slope, icpt = np.polyfit(lz, ly, 1)
+    p.add("ln_c", value=icpt)
+    p.add("gamma", value=-slope)
+    res = lmfit.minimize(lambda q: (ly - (q["ln_c"] - q["gamma"] * lz)) * w, p,
+                         scale_covar=True)
+    lnc, gam = res.params["ln_c"].value, res.params["gamma"].value
+    c = math.exp(lnc)
+    if res.covar is None:
+        cov = np.full((2, 2), np.nan)
+    else:
+        J = np.array([[c, 0.0], [0.0, 1.0]])  # d(c, gamma) / d(ln c, gamma)
+        cov = J @ res.covar @ J.T
+    return c, gam, cov, res, m
+
+
+def fit_gaussian(r, y, y_err, r_max=17.0):
+    """y = A exp(-beta r^2) for r <= r_max; returns (A, beta, beta_err, lmfit result)."""
+    r, y, e = (np.asarray(a, float) for a in (r, y, y_err))
+    m = (r <= r_max) & np.isfinite(y) & (y > 0)
+    if m.sum() < 3:
+        raise ValueError("fewer than 3 radial points")
+    w = np.where(np.isfinite(e[m]) & (e[m] > 0), 1 / e[m], np.nan)
+    w = np.where(np.isnan(w), np.nanmedian(w) if np.any(np.isfinite(w)) else 1.0, w)
+    # start from a log-linear fit
+    slope, icpt = np.polyfit(r[m] ** 2, np.log(y[m]), 1)
+    p = lmfit.Parameters()
+    p.add("A", value=math.exp(icpt), min=0)
+    p.add("beta", value=max(-slope, 1e-6), min=0)
+    res = lmfit.minimize(lambda q: (y[m] - q["A"] * np.exp(-q["beta"] * r[m] ** 2)) * w, p,
+                         scale_covar=True)
+    b = res.params["beta"]
+    return res.params["A"].value, b.value, (b.stderr if b.stderr is not None else np.nan), res
+
+
+@dataclass
+class AttenuationFit:
+    """Everything a fit produced: the law, the per-depth betas, warnings."""
+
+    law: object
+    profiles: dict
+    beta_z: np.ndarray
+    beta: np.ndarray
+    beta_err: np.ndarray
+    warnings: list
+    speed_mps: float
+    z_range: tuple
+    r_max: float
+
+
+def fit_attenuation(impacts: list[dict], diameter_m: float, projectile_diameter_m: float,
+                    speed_mps: float = 40.0, z_range=(10.0, 20.0), r_max: float = 17.0,
+                    meta: dict | None = None) -> AttenuationFit:
+    """Fit alpha0, gamma1, beta0, gamma2 (with covariance) to an impact ensemble."""
+    from labkit.attenuation import AttenuationLaw
+
+    prof = ensemble_profiles(impacts, diameter_m, projectile_diameter_m)
+    if speed_mps not in prof:
+        raise ValueError(f"no impact at {speed_mps} m/s; speeds: {sorted(prof)}")
+    p = prof[speed_mps]
+    warn = []
+    a0, g1, cov_a, res_a, _ = fit_power_law(p.z_tilde, p.mean[0], p.sem[0], z_range)
+    warn += _bound_warnings(res_a)
+    betas, berrs, zs = [], [], []
+    for k, z in enumerate(p.z_tilde):
+        try:
+            _, b, be, res = fit_gaussian(p.r_tilde, p.mean[:, k], p.sem[:, k], r_max)
+        except (ValueError, TypeError):
+            continue
+        betas.append(b)
+        berrs.append(be)
+        zs.append(z)
+        warn += [f"z~ = {z:g}: {w}" for w in _bound_warnings(res)]
+    betas, berrs, zs = np.array(betas), np.array(berrs), np.array(zs)
+    b0, g2, cov_b, res_b, _ = fit_power_law(zs, betas, berrs, z_range)
+    warn += _bound_warnings(res_b)
+    cov = np.zeros((4, 4))
+    cov[:2, :2] = cov_a
+    cov[2:, 2:] = cov_b
+    info = {"fit_ranges": {"z_tilde": list(z_range), "r_tilde_max": r_max},
+            "fit_speed_mps": speed_mps, "speeds_mps": sorted(prof),
+            "n_impacts": {f"{v:g}": q.n_impacts for v, q in prof.items()},
+            "surface": "z = 0 where the packing fraction within the averaging cylinder falls to "
+                       "half its bulk value (dem.engine.bed_surface)",
+            "observable": "downward peak of the particle-averaged vertical contact acceleration",
+            "warnings": warn, **(meta or {})}
+    law = AttenuationLaw(a0, g1, b0, g2, cov, source="dem fit (this project)", meta=info)
+    return AttenuationFit(law, prof, zs, betas, berrs, warn, speed_mps, tuple(z_range), r_max)

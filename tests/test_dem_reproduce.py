@@ -1,0 +1,128 @@
+"""The paper's DEM workflow: fits on synthetic data, Dask ensembles that resume, the quick
+preset end to end on a smaller scene."""
+
+import json
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dem.ensemble import ImpactSpec, plan_impacts, run_ensemble
+from dem.fit import fit_attenuation
+from dem.reproduce import load_preset, reproduce
+
+D = 0.01
+G = 9.80665
+
+
+def synthetic_impacts(rng, alpha0=420.0, gamma1=2.73, beta0=0.33, gamma2=1.36, n=10, V=40.0,
+                      scatter=0.1, nr=20, nz=11):
+    """alpha~(r~, z~) from known parameters, 10 % multiplicative scatter per impact and bin."""
+    T = math.sqrt(D / G)
+    r = np.arange(nr) + 0.5
+    z = 2 * np.arange(nz) + 1.0
+    law = alpha0 * z[None, :] ** (-gamma1) * np.exp(-beta0 * z[None, :] ** (-gamma2) * r[:, None] ** 2)
+    out = []
+    for _ in range(n):
+        noisy = law * np.exp(rng.normal(0, scatter, law.shape))
+        out.append({"speed_mps": V, "max_down": noisy * V / T, "r_width_m": D, "z_width_m": 2 * D,
+                    "axis_t": np.zeros(0), "axis_series": np.zeros((0, nz))})
+    return out
+
+
+def test_fits_recover_known_parameters_within_their_errors(rng):
+    imp = synthetic_impacts(rng)
+    fit = fit_attenuation(imp, D, D, 40.0, (10, 20), 17)
+    law = fit.law
+    err = law.stderr
+    for name, true in (("alpha0", 420.0), ("gamma1", 2.73), ("beta0", 0.33), ("gamma2", 1.36)):
+        assert abs(getattr(law, name) - true) < 3 * err[name], (name, getattr(law, name), err[name])
+        assert err[name] > 0
+    # alpha0 and gamma1 are strongly correlated (an extrapolation to z~ = 1)
+    c = law.cov[0, 1] / math.sqrt(law.cov[0, 0] * law.cov[1, 1])
+    assert c > 0.9
+    assert not fit.warnings
+
+
+def test_fit_errors_shrink_with_more_impacts(rng):
+    few = fit_attenuation(synthetic_impacts(rng, n=4), D, D).law.stderr["gamma2"]
+    many = fit_attenuation(synthetic_impacts(rng, n=40), D, D).law.stderr["gamma2"]
+    assert many < few
+
+
+def test_attenuation_json_from_a_fit_feeds_labkit_k(tmp_path, rng):
+    from labkit.cli import main as labkit_main
+
+    law = fit_attenuation(synthetic_impacts(rng), D, D).law
+    p = law.write_json(tmp_path / "attenuation.json")
+    assert labkit_main(["k", "--attenuation", str(p), "--json"]) == 0
+
+
+SMALL = None
+
+
+@pytest.fixture(scope="module")
+def small_preset(tmp_path_factory):
+    """The quick preset, smaller: 700 spheres in a cylinder of 5 d, 1 impact per speed."""
+    text = (Path(__file__).resolve().parents[1] / "dem" / "presets" / "quick.toml").read_text()
+    text = (text.replace("count = 2000", "count = 700").replace("radius_m = 0.08", "radius_m = 0.05")
+            .replace("impacts_per_speed = 2", "impacts_per_speed = 1")
+            .replace("duration_s = 1.5e-3", "duration_s = 0.6e-3")
+            .replace("pour_min_time_s = 0.2", "pour_min_time_s = 0.15")
+            .replace("r_bins = 8", "r_bins = 5").replace("fit_r_max = 6.0", "fit_r_max = 4.0"))
+    p = tmp_path_factory.mktemp("preset") / "small.toml"
+    p.write_text(text)
+    return p
+
+
+@pytest.fixture(scope="module")
+def small_run(small_preset, tmp_path_factory):
+    out = tmp_path_factory.mktemp("run")
+    report = tmp_path_factory.mktemp("report")
+    summary = reproduce(small_preset, out, n_workers=2, progress=False, report_dir=report)
+    return out, report, summary
+
+
+def test_quick_preset_end_to_end(small_run):
+    out, report, summary = small_run
+    assert summary["ensemble"]["done"] == 2 and not summary["ensemble"]["failed"]
+    doc = json.loads((out / "attenuation.json").read_text())
+    assert doc["format"] == "labkit-attenuation"
+    assert set(doc["parameters"]) == {"alpha0", "gamma1", "beta0", "gamma2"}
+    assert doc["fit_ranges"]["z_tilde"] == [2.0, 8.0] and doc["scene_hash"]
+    for name in ("index.html", "fig3a_axis.png", "fig3b_radial.png", "fig3c_beta.png",
+                 "fig2b_axis_time.png", "k.json"):
+        assert (report / name).stat().st_size > 0
+    z = np.load(out / "impact_v40_00.npz")
+    assert z["max_down"].shape == (5, 5) and z["steps"] == 2000
+
+
+def test_a_local_dask_cluster_runs_the_tasks_and_a_rerun_resumes(small_run, small_preset):
+    out, _, _ = small_run
+    doc, rep, _ = load_preset(small_preset)
+    specs = plan_impacts(out, rep["speeds_mps"], rep["impacts_per_speed"], rep["impact_radius_m"],
+                         doc["particles"]["seed"])
+    before = {s.path: np.load(s.path)["max_down"].copy() for s in specs}
+    Path(specs[1].path).unlink()  # as if interrupted before the second impact was written
+    bad = ImpactSpec(40.0, 0.0, 0.0, 9, str(out / "no_such_dir" / "impact_v40_09.npz"))
+    res = run_ensemble(out / "bed.npz", json.dumps(doc), specs + [bad], rep["duration_s"],
+                       n_workers=2, progress=False)
+    assert res["skipped"] == [specs[0].path]
+    assert [r["path"] for r in res["done"]] == [specs[1].path]
+    assert res["done"][0]["pid"] != os.getpid()  # it ran in a worker process
+    assert len(res["failed"]) == 1 and "no_such_dir" in res["failed"][0]["path"]
+    # the redone impact is identical to the first run's
+    np.testing.assert_array_equal(np.load(specs[1].path)["max_down"], before[specs[1].path])
+
+
+def test_preset_validation(tmp_path):
+    from dem.scene import SceneError
+
+    p = tmp_path / "p.toml"
+    p.write_text("[particles]\ndiameter_m = 0.01\nmass_kg = 1e-3\ncount = 10\n"
+                 "[contact]\nlaw = 'hooke'\nstiffness_Npm = 1e6\nrestitution = 0.9\n")
+    with pytest.raises(SceneError, match=r"\[reproduce\] table"):
+        load_preset(p)
+    assert load_preset("paper")[1]["impacts_per_speed"] == 10
