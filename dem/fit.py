@@ -54,9 +54,11 @@ class EnsembleProfiles:
 
 
 def ensemble_profiles(impacts: list[dict], diameter_m: float, projectile_diameter_m: float,
-                      g: float = STANDARD_GRAVITY_MPS2) -> dict[float, EnsembleProfiles]:
+                      g: float = STANDARD_GRAVITY_MPS2,
+                      z_offset: float = 0.0) -> dict[float, EnsembleProfiles]:
     """Normalise and average the impacts of each speed (paper, Eqs. dimensionless_r_and_Z and
-    dimensionless_alpha_peak)."""
+    dimensionless_alpha_peak). ``z_offset`` [d] moves the surface up (> 0): every depth grows by
+    it, the way a different surface definition would move them."""
     T = math.sqrt(projectile_diameter_m / g)
     out = {}
     for v in sorted({float(i["speed_mps"]) for i in impacts}, reverse=True):
@@ -81,7 +83,7 @@ def ensemble_profiles(impacts: list[dict], diameter_m: float, projectile_diamete
             ax = np.nanmean(np.stack([s[:m] for s in series]), 0) / (v / T) if m \
                 else np.zeros((0, nz))
         out[v] = EnsembleProfiles(v, len(sel), (np.arange(nr) + 0.5) * rw,
-                                  (np.arange(nz) + 0.5) * zw, mean, sem, ax_t[:m], ax)
+                                  (np.arange(nz) + 0.5) * zw + z_offset, mean, sem, ax_t[:m], ax)
     return out
 
 
@@ -156,11 +158,13 @@ class AttenuationFit:
 
 def fit_attenuation(impacts: list[dict], diameter_m: float, projectile_diameter_m: float,
                     speed_mps: float = 40.0, z_range=(10.0, 20.0), r_max: float = 17.0,
-                    meta: dict | None = None) -> AttenuationFit:
-    """Fit alpha0, gamma1, beta0, gamma2 (with covariance) to an impact ensemble."""
+                    meta: dict | None = None, z_offset: float = 0.0) -> AttenuationFit:
+    """Fit alpha0, gamma1, beta0, gamma2 (with covariance) to an impact ensemble.
+
+    ``z_offset`` [d]: the surface moved up by that much (a sensitivity check)."""
     from labkit.attenuation import AttenuationLaw
 
-    prof = ensemble_profiles(impacts, diameter_m, projectile_diameter_m)
+    prof = ensemble_profiles(impacts, diameter_m, projectile_diameter_m, z_offset=z_offset)
     if speed_mps not in prof:
         raise ValueError(f"no impact at {speed_mps} m/s; speeds: {sorted(prof)}")
     p = prof[speed_mps]

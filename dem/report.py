@@ -136,6 +136,15 @@ def write_dem_report(run_dir, report_dir, summary: dict) -> Path:
             (figs["fig3c"], "Fig. 3c: the Gaussian coefficient beta against depth"),
             (figs["fig2b"], "Fig. 2b: acceleration on the axis against time")))
     warn = "".join(f"<li>{html.escape(w)}</li>" for w in law.meta.get("warnings", []))
+    sens = summary.get("surface_sensitivity", {})
+    sens_rows = "".join(
+        f"<tr><td>surface {k} d</td>" + "".join(
+            f"<td>{v[n]['value']:.4g} &plusmn; {v[n]['stderr']:.2g}</td>" for n in
+            ("alpha0", "gamma1", "beta0", "gamma2")) + "</tr>"
+        for k, v in sens.items() if "error" not in v)
+    sens_html = ("<p>Sensitivity to the surface definition (the same impacts, every depth "
+                 "moved by the offset):</p><table><tr><th></th><th>alpha0</th><th>gamma1</th>"
+                 f"<th>beta0</th><th>gamma2</th></tr>{sens_rows}</table>") if sens_rows else ""
     page = f"""<!doctype html><html><head><meta charset="utf-8"><title>DEM reproduction:
 {html.escape(summary.get('preset', ''))}</title><style>body{{font-family:sans-serif;max-width:1100px;
 margin:2em auto}} table{{border-collapse:collapse}} td,th{{border:1px solid #ccc;padding:3px 8px}}
@@ -151,6 +160,7 @@ reused {summary['ensemble']['skipped']}, failed {len(summary['ensemble']['failed
 &plusmn; 0.013.</p>
 <p>Surface (z = 0): {html.escape(law.meta.get('surface', ''))}. Observable:
 {html.escape(law.meta.get('observable', ''))}; alpha~ = alpha_peak / (V/T), T = sqrt(D/g).</p>
+{sens_html}
 {f"<p>Fit warnings:</p><ul>{warn}</ul>" if warn else ""}
 {imgs}
 </body></html>"""

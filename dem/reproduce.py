@@ -149,5 +149,17 @@ def refit(run_dir, out_path, rep: dict | None = None, doc: dict | None = None) -
                                                   "numba": numba.__version__})
     fit.law.write_json(out_path)
     (run_dir / "reproduce_settings.json").write_text(json.dumps(rep, indent=2))
-    return {"attenuation": str(out_path), "law": fit.law.to_dict(), "fit_warnings": fit.warnings}
+    # how much the surface definition moves the numbers (DEM_NOTES: as much as gamma1's error)
+    sens = {}
+    for off in (-0.5, 0.5):
+        try:
+            f2 = fit_attenuation(impacts, d, d, rep["fit_speed_mps"], tuple(rep["fit_z_range"]),
+                                 rep["fit_r_max"], z_offset=off)
+        except ValueError as exc:
+            sens[f"{off:+g}"] = {"error": str(exc)}
+            continue
+        sens[f"{off:+g}"] = {n: {"value": getattr(f2.law, n), "stderr": f2.law.stderr[n]}
+                             for n in ("alpha0", "gamma1", "beta0", "gamma2")}
+    return {"attenuation": str(out_path), "law": fit.law.to_dict(), "fit_warnings": fit.warnings,
+            "surface_sensitivity": sens}
 
