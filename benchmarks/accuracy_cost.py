@@ -1,0 +1,195 @@
+"""What accuracy costs in time: error against wall time, measured (issue 7).
+
+Sections done so far (the DEM sections of issue 7 are still to come):
+
+- k +/- dk: linear propagation against Monte Carlo with 1e2..1e6 draws: the error of the 68 %
+  interval (its two ends, against a 4e6-draw reference) against the time it took;
+- alpha_peak picking: sampling rate 5..50 kS/s (decimation), low-pass on/off, sub-sample
+  refinement on/off: rms error of alpha_peak on synthetic shots (known truth) against time.
+
+Each question gets a log-log plot and a two-line reading, in reports/accuracy_cost/
+(index.html, *.png, accuracy_cost.json).
+
+    python benchmarks/accuracy_cost.py [--fast]
+"""
+
+from __future__ import annotations
+
+import argparse
+import base64
+import json
+import time
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from obspy.signal.filter import lowpass  # noqa: E402
+
+from labkit.model import k_from_attenuation  # noqa: E402
+from labkit.reduce import ReductionParams, reduce_samples  # noqa: E402
+from labkit.synth import SynthConfig, synth_waveform  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def k_section(fast: bool) -> dict:
+    """Monte Carlo draws against the interval of a very long run; linear for comparison."""
+    ref = k_from_attenuation(method="montecarlo", n_draws=1_000_000 if fast else 4_000_000, seed=99)
+    rows = []
+    draws = [100, 1000, 10_000, 100_000] + ([] if fast else [1_000_000])
+    reps = 5 if fast else 10
+    for n in draws:
+        errs, times = [], []
+        for s in range(reps):
+            t0 = time.perf_counter()
+            e = k_from_attenuation(method="montecarlo", n_draws=n, seed=s)
+            times.append(time.perf_counter() - t0)
+            errs.append(max(abs(e.k_low - ref.k_low), abs(e.k_high - ref.k_high)))
+        rows.append({"method": "montecarlo", "n_draws": n, "time_s": float(np.median(times)),
+                     "interval_error": float(np.sqrt(np.mean(np.square(errs)))),
+                     "interval_error_sd": float(np.std(errs))})
+    t0 = time.perf_counter()
+    lin = k_from_attenuation(method="linear")
+    tl = time.perf_counter() - t0
+    rows.append({"method": "linear", "n_draws": 0, "time_s": tl,
+                 "interval_error": max(abs(lin.k_low - ref.k_low), abs(lin.k_high - ref.k_high)),
+                 "interval_error_sd": 0.0})
+    return {"reference": {"k_low": ref.k_low, "k_high": ref.k_high, "n_draws": ref.n_draws},
+            "rows": rows}
+
+
+def pick_section(fast: bool) -> dict:
+    """alpha_peak error on synthetic shots against the cost of picking."""
+    rng = np.random.default_rng(7)
+    n_shots = 100 if fast else 400
+    cfg = SynthConfig(duration_s=0.05)
+    shots = []
+    for _ in range(n_shots):
+        A = float(rng.gamma(7.47, 1.098))
+        t, x = synth_waveform(A, float(rng.uniform(5e-3, 10e-3)), cfg, rng)
+        shots.append((A, x))
+    rows = []
+    for fs in (5e3, 1e4, 2.5e4, 5e4):
+        q = int(round(5e4 / fs))
+        # decimation with an anti-alias low-pass: what a slower recorder would have recorded
+        # (not timed: the lab pays only the reduction of what it recorded)
+        recorded = [(A, lowpass(x, 0.4 * fs, 5e4, corners=4, zerophase=True)[::q] if q > 1 else x)
+                    for A, x in shots]
+        for lp in (None, 0.2 * fs):
+            for refine in (False, True):
+                params = ReductionParams(refine_peak=refine, lowpass_hz=lp, min_snr=0)
+                errs = []
+                t0 = time.perf_counter()
+                for A, xd in recorded:
+                    r = reduce_samples(xd, fs, params=params)
+                    errs.append(r.alpha_peak_mps2 / A - 1)
+                dt = (time.perf_counter() - t0) / n_shots
+                errs = np.array(errs)
+                rows.append({"sampling_rate_hz": fs, "lowpass_hz": lp, "refine": refine,
+                             "time_per_shot_s": dt, "rms_rel_error": float(np.sqrt(np.mean(errs**2))),
+                             "bias_rel": float(np.mean(errs))})
+    return {"n_shots": n_shots, "pulse_s": cfg.pulse_s, "noise_mps2": cfg.noise_mps2, "rows": rows}
+
+
+def _plots(res, out: Path):
+    figs = {}
+    k = res["k"]["rows"]
+    mc = [r for r in k if r["method"] == "montecarlo"]
+    lin = next(r for r in k if r["method"] == "linear")
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    ax.errorbar([r["time_s"] for r in mc], [r["interval_error"] for r in mc],
+                yerr=[r["interval_error_sd"] for r in mc], fmt="o-", label="Monte Carlo")
+    for r in mc:
+        ax.annotate(f"{r['n_draws']:.0e}", (r["time_s"], r["interval_error"]), fontsize=7)
+    ax.plot([lin["time_s"]], [lin["interval_error"]], "rs", label="linear (symmetric)")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("wall time [s]")
+    ax.set_ylabel("error of the 68 % interval ends [-]")
+    ax.legend()
+    ax.grid(alpha=0.3, which="both")
+    fig.tight_layout()
+    fig.savefig(out / "k_draws.png", dpi=130)
+    plt.close(fig)
+    figs["k"] = out / "k_draws.png"
+    p = res["pick"]["rows"]
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    for lp in (False, True):
+        for refine in (False, True):
+            sel = [r for r in p if (r["lowpass_hz"] is not None) == lp and r["refine"] == refine]
+            ax.plot([r["time_per_shot_s"] for r in sel], [r["rms_rel_error"] for r in sel], "o-",
+                    label=f"low-pass {'on' if lp else 'off'}, refine {'on' if refine else 'off'}")
+            for r in sel:
+                ax.annotate(f"{r['sampling_rate_hz'] / 1e3:g}k", (r["time_per_shot_s"],
+                                                                 r["rms_rel_error"]), fontsize=6)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("wall time per shot [s]")
+    ax.set_ylabel("rms relative error of alpha_peak [-]")
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3, which="both")
+    fig.tight_layout()
+    fig.savefig(out / "picking.png", dpi=130)
+    plt.close(fig)
+    figs["pick"] = out / "picking.png"
+    return figs
+
+
+def _reading(res) -> dict:
+    mc = [r for r in res["k"]["rows"] if r["method"] == "montecarlo"]
+    lin = next(r for r in res["k"]["rows"] if r["method"] == "linear")
+    good = next((r for r in mc if r["interval_error"] < 1e-4), mc[-1])
+    p = res["pick"]["rows"]
+    best = min(p, key=lambda r: r["rms_rel_error"])
+    ok = [r for r in p if r["rms_rel_error"] < 2 * best["rms_rel_error"]]
+    cheap = min(ok, key=lambda r: r["time_per_shot_s"])
+    raw5 = next(r for r in p if r["sampling_rate_hz"] == 5e3 and not r["refine"]
+                and r["lowpass_hz"] is None)
+    return {
+        "k": f"Linear propagation takes {lin['time_s'] * 1e3:.1f} ms but misplaces the skewed "
+             f"interval by {lin['interval_error']:.4f}; Monte Carlo reaches 1e-4 on the interval "
+             f"ends at {good['n_draws']:.0e} draws ({good['time_s']:.2f} s). Use Monte Carlo with "
+             f">= {good['n_draws']:.0e} draws when the interval is reported; linear for a quick look.",
+        "pick": f"Best: {best['sampling_rate_hz'] / 1e3:g} kS/s, low-pass "
+                f"{'on' if best['lowpass_hz'] else 'off'}, refine {'on' if best['refine'] else 'off'}: "
+                f"rms {best['rms_rel_error']:.2%}. Within 2x of it for the least time: "
+                f"{cheap['sampling_rate_hz'] / 1e3:g} kS/s, refine {'on' if cheap['refine'] else 'off'} "
+                f"({cheap['rms_rel_error']:.2%}, {cheap['time_per_shot_s'] * 1e3:.2f} ms/shot); "
+                f"5 kS/s without refinement misses the peak by {raw5['rms_rel_error']:.1%} rms.",
+    }
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--fast", action="store_true")
+    ap.add_argument("--out", type=Path, default=ROOT / "reports" / "accuracy_cost")
+    a = ap.parse_args(argv)
+    a.out.mkdir(parents=True, exist_ok=True)
+    res = {"k": k_section(a.fast), "pick": pick_section(a.fast), "fast": a.fast}
+    res["reading"] = _reading(res)
+    figs = _plots(res, a.out)
+    (a.out / "accuracy_cost.json").write_text(json.dumps(res, indent=2, default=float) + "\n")
+    img = {k: base64.b64encode(v.read_bytes()).decode() for k, v in figs.items()}
+    html = f"""<!doctype html><html><head><meta charset="utf-8"><title>What accuracy costs in
+time</title><style>body{{font-family:sans-serif;max-width:900px;margin:2em auto}}img{{width:70%}}
+</style></head><body><h1>What accuracy costs in time</h1>
+<h2>k +/- dk: linear against Monte Carlo</h2><img src="data:image/png;base64,{img['k']}">
+<p>{res['reading']['k']}</p>
+<h2>alpha_peak picking: sampling rate, low-pass, refinement</h2>
+<img src="data:image/png;base64,{img['pick']}"><p>{res['reading']['pick']}</p>
+<p>Synthetic shots: {res['pick']['n_shots']} impulses of {res['pick']['pulse_s'] * 1e3:g} ms,
+noise {res['pick']['noise_mps2'] * 1e3:g} mm/s2; decimation from 50 kS/s with a zero-phase
+anti-alias low-pass at 0.4 fs (not timed); the time is that of the reduction of each record.</p>
+<p>Still to come (issue 7): DEM time step, bed size, number of impacts and stiffness against
+the fitted exponents and k.</p></body></html>"""
+    (a.out / "index.html").write_text(html)
+    for k, v in res["reading"].items():
+        print(f"{k}: {v}")
+    print(f"written: {a.out / 'index.html'}")
+
+
+if __name__ == "__main__":
+    main()
