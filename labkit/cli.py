@@ -270,6 +270,10 @@ def _cmd_k(a) -> int:
               f"[{est.k_low:.5f}, {est.k_high:.5f}])")
         print(f"  Z/d_g = {est.z_tilde:.4g}, beta = {est.beta:.4g}, base: {est.base}")
         print("  error budget: " + ", ".join(f"{n} {v:.1%}" for n, v in est.budget.items()))
+        rho = est.inputs.get("corr_beta0_gamma2", 0.0)
+        if abs(est.budget.get("correlations", 0.0)) > 0.5:
+            print(f"  (beta0 and gamma2 are correlated, rho = {rho:+.3f}: each alone would give more "
+                  "than the total; the correlation term takes most of it back)")
     return 0
 
 

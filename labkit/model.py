@@ -443,7 +443,10 @@ def k_from_attenuation(law: AttenuationLaw = PAPER_ATTENUATION, *,
               for n, t in zip(names, diag_terms, strict=True)}
     budget["correlations"] = float((var_lin - diag_terms.sum()) / var_lin) if var_lin > 0 else 0.0
     partials = dict(zip(names, grad.tolist(), strict=True))
+    sd = np.sqrt(np.diag(cov))
+    rho = float(cov[0, 1] / (sd[0] * sd[1])) if sd[0] > 0 and sd[1] > 0 else 0.0
     inputs = {"beta0": law.beta0, "gamma2": law.gamma2, "cov_beta0_gamma2": cov[:2, :2].tolist(),
+              "corr_beta0_gamma2": rho,
               "thickness_m": thickness_m, "thickness_err_m": thickness_err_m,
               "grain_m": grain_m, "grain_err_m": grain_err_m, "source": law.source}
     common = dict(beta=float(beta), z_tilde=float(z_tilde), base=base.describe(),

@@ -219,7 +219,10 @@ theta_m. Above a boundary the model predicts collapse.</figcaption></figure>
 Attenuation parameters: {html.escape(a.law.source)}.</p>
 <h3>Error budget (linear propagation)</h3>
 {_table(budget)}
-<p>dk_dx is per unit of the input (SI: per metre for thickness_m and grain_m).
+<p>Correlation of beta0 and gamma2: {a.k_linear.inputs.get("corr_beta0_gamma2", 0.0):+.3f}
+(from a fit's covariance the two are usually strongly correlated; then each share alone exceeds
+100 % and the correlation term takes most of it back).
+dk_dx is per unit of the input (SI: per metre for thickness_m and grain_m).
 Shares of var(k) from each input (dk/dx_i sigma_i)^2 / var(k); "correlations" is the share of
 the cross terms. The paper quotes +/- 0.013: it also folds in theta_m's uncertainty, which here
 enters the boundary, not k.</p>

@@ -126,3 +126,14 @@ def test_preset_validation(tmp_path):
     with pytest.raises(SceneError, match=r"\[reproduce\] table"):
         load_preset(p)
     assert load_preset("paper")[1]["impacts_per_speed"] == 10
+
+
+def test_dem_fit_cli_refits_the_same_law(small_run, tmp_path):
+    from dem.cli import main
+
+    out, _, _ = small_run
+    target = tmp_path / "refit.json"
+    assert main(["fit", str(out), "--out", str(target)]) == 0
+    a = json.loads(target.read_text())["parameters"]
+    b = json.loads((out / "attenuation.json").read_text())["parameters"]
+    assert a == b
