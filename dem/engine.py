@@ -31,6 +31,7 @@ from .contact import (
     hertz_contact_time,
     hooke_contact_time,
 )
+from .files import atomic_savez
 from .scene import ImpactStage, PourStage, Scene, _surface_offset
 
 __all__ = ["State", "Simulation", "DemInstability", "WallBreach", "contact_time", "time_step",
@@ -679,12 +680,7 @@ def run_stage(sim: Simulation, stage, progress: bool = False):
 # ---------------------------------------------------------------------------- checkpoints
 def save_checkpoint(path, sim: Simulation, meta: dict | None = None) -> Path:
     """Write the state (and contact history) as npz, atomically; records scene, seed, version."""
-    import os
-    import tempfile
-
     s = sim.state
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     doc = {"format": "dem-checkpoint", "version": 1, "dem": __version__, "t_s": s.t,
            "step": s.step, "dt_s": sim.dt, "seed": sim.scene.particles.seed,
            "scene_hash": sim.scene.hash, "escaped": s.escaped,
@@ -694,15 +690,7 @@ def save_checkpoint(path, sim: Simulation, meta: dict | None = None) -> Path:
     if sim.friction:
         arrays.update(tq=sim.tq, nbr_start=sim.start, nbr_ids=s.ids[sim.nbr], hist=sim.hist,
                       hist_w=sim.hist_w)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz")
-    os.close(fd)
-    try:
-        np.savez(tmp, **arrays)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path
+    return atomic_savez(path, **arrays)
 
 
 def load_checkpoint(path, scene: Scene, **sim_kw) -> Simulation:

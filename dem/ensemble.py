@@ -10,13 +10,14 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import time
 import traceback
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from .files import atomic_savez
 
 __all__ = ["ImpactSpec", "impact_task", "run_ensemble", "plan_impacts"]
 
@@ -68,14 +69,9 @@ def impact_task(bed_path: str, scene_doc: str, spec: ImpactSpec, duration_s: flo
                   index=spec.index, wall_s=time.perf_counter() - t0, steps=info["steps"],
                   escaped=info["escaped"], projectile_start_m=np.array(info["projectile_start_m"]))
     path = Path(spec.path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz")
-    os.close(fd)
-    try:
-        np.savez(tmp, **arrays)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    if not path.parent.is_dir():
+        raise FileNotFoundError(f"{path.parent}: no such folder")
+    atomic_savez(path, **arrays)
     return {"path": str(path), "wall_s": float(arrays["wall_s"]), "speed_mps": spec.speed_mps,
             "pid": os.getpid()}
 

@@ -15,10 +15,7 @@ run is resumed with ``--from`` that checkpoint.
 
 from __future__ import annotations
 
-import json
-import os
 import platform
-import tempfile
 import time
 from pathlib import Path
 
@@ -36,6 +33,7 @@ from .engine import (
     save_checkpoint,
     time_step,
 )
+from .files import atomic_json, atomic_savez
 from .scene import ImpactStage, PourStage, Scene
 
 __all__ = ["run_scene", "check_scene", "initial_state", "probe_arrays"]
@@ -65,23 +63,14 @@ def probe_arrays(probes) -> dict:
     return out
 
 
-def _atomic_json(path: Path, doc: dict):
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".json")
-    with os.fdopen(fd, "w") as fh:
-        json.dump(doc, fh, indent=2, default=float)
-    os.replace(tmp, path)
-
-
 def _append_probes(path: Path, probes):
     extra = probe_arrays(probes)
     if not extra:
         return
-    z = dict(np.load(path, allow_pickle=False))
-    z.update(extra)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz")
-    os.close(fd)
-    np.savez(tmp, **z)
-    os.replace(tmp, path)
+    with np.load(path, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays.update(extra)
+    atomic_savez(path, **arrays)
 
 
 def check_scene(scene: Scene, calibrate: bool = True) -> dict:
@@ -145,5 +134,5 @@ def run_scene(scene: Scene, out_dir, from_checkpoint=None, progress: bool = True
         _append_probes(path, probes)
         info["file"] = path.name
         summary["stages"].append(info)
-        _atomic_json(out / "run.json", summary)
+        atomic_json(out / "run.json", summary)
     return summary
