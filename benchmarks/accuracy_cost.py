@@ -1,16 +1,19 @@
 """What accuracy costs in time: error against wall time, measured (issue 7).
 
-Sections done so far (the DEM sections of issue 7 are still to come):
+Sections done so far (the DEM time step, bed size and stiffness sections of issue 7 are still
+to come):
 
 - k +/- dk: linear propagation against Monte Carlo with 1e2..1e6 draws: the error of the 68 %
   interval (its two ends, against a 4e6-draw reference) against the time it took;
 - alpha_peak picking: sampling rate 5..50 kS/s (decimation), low-pass on/off, sub-sample
-  refinement on/off: rms error of alpha_peak on synthetic shots (known truth) against time.
+  refinement on/off: rms error of alpha_peak on synthetic shots (known truth) against time;
+- DEM number of impacts (``--dem-run RUN_DIR``, a finished ``dem reproduce`` run): random
+  subsets of its impacts refitted, error of gamma1, gamma2, beta0 and k against all of them.
 
 Each question gets a log-log plot and a two-line reading, in reports/accuracy_cost/
 (index.html, *.png, accuracy_cost.json).
 
-    python benchmarks/accuracy_cost.py [--fast]
+    python benchmarks/accuracy_cost.py [--fast] [--dem-run RUN_DIR]
 """
 
 from __future__ import annotations
@@ -94,6 +97,52 @@ def pick_section(fast: bool) -> dict:
     return {"n_shots": n_shots, "pulse_s": cfg.pulse_s, "noise_mps2": cfg.noise_mps2, "rows": rows}
 
 
+def impacts_section(run_dir: Path, subsets: int = 8) -> dict:
+    """Number of impacts: refit random subsets of a finished ``dem reproduce`` run's impacts.
+
+    Error of gamma1, gamma2, beta0 and k (lab geometry) against the fit of all impacts at the fit
+    speed, against the wall time those impacts cost (median impact wall time x n)."""
+    from dem.fit import fit_attenuation, load_impacts
+
+    settings = json.loads((run_dir / "reproduce_settings.json").read_text())
+    z = np.load(run_dir / "bed.npz")
+    doc = json.loads(str(z["scene_toml"]))
+    d = doc["particles"]["diameter_m"]
+    v = settings["fit_speed_mps"]
+    imps = [i for i in load_impacts(run_dir) if float(i["speed_mps"]) == v]
+    kw = dict(speed_mps=v, z_range=tuple(settings["fit_z_range"]), r_max=settings["fit_r_max"])
+
+    def quantities(sel):
+        law = fit_attenuation(sel, d, d, **kw).law
+        return {"gamma1": law.gamma1, "gamma2": law.gamma2, "beta0": law.beta0,
+                "k": k_from_attenuation(law, method="linear").k}
+
+    full = quantities(imps)
+    t_imp = float(np.median([float(i["wall_s"]) for i in imps]))
+    rng = np.random.default_rng(3)
+    rows = []
+    for n in sorted({1, 2, 3, 5, 7, len(imps)} - {0}):
+        if n > len(imps):
+            continue
+        vals = []
+        for _ in range(subsets if n < len(imps) else 1):
+            idx = rng.choice(len(imps), n, replace=False)
+            try:
+                vals.append(quantities([imps[i] for i in idx]))
+            except (ValueError, TypeError):
+                continue
+        if not vals:
+            continue
+        row = {"n_impacts": n, "wall_s": n * t_imp, "n_fits": len(vals)}
+        for q in ("gamma1", "gamma2", "beta0", "k"):
+            e = np.array([x[q] - full[q] for x in vals])
+            row[f"{q}_rms_error"] = float(np.sqrt(np.mean(e**2)))
+            row[f"{q}_rel_rms_error"] = float(np.sqrt(np.mean(e**2)) / abs(full[q]))
+        rows.append(row)
+    return {"run_dir": str(run_dir), "speed_mps": v, "n_available": len(imps),
+            "impact_wall_s": t_imp, "full": full, "rows": rows}
+
+
 def _plots(res, out: Path):
     figs = {}
     k = res["k"]["rows"]
@@ -135,6 +184,24 @@ def _plots(res, out: Path):
     fig.savefig(out / "picking.png", dpi=130)
     plt.close(fig)
     figs["pick"] = out / "picking.png"
+    if res.get("impacts"):
+        rows = [r for r in res["impacts"]["rows"] if r["n_impacts"] < res["impacts"]["n_available"]]
+        fig, ax = plt.subplots(figsize=(5.5, 4))
+        for q in ("gamma1", "gamma2", "beta0", "k"):
+            ax.plot([r["wall_s"] for r in rows], [r[f"{q}_rel_rms_error"] for r in rows], "o-",
+                    label=q)
+        for r in rows:
+            ax.annotate(str(r["n_impacts"]), (r["wall_s"], r["k_rel_rms_error"]), fontsize=7)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("wall time of the impacts [s] (2 cores: halve)")
+        ax.set_ylabel(f"relative rms error against all {res['impacts']['n_available']} impacts [-]")
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3, which="both")
+        fig.tight_layout()
+        fig.savefig(out / "dem_impacts.png", dpi=130)
+        plt.close(fig)
+        figs["impacts"] = out / "dem_impacts.png"
     return figs
 
 
@@ -148,7 +215,22 @@ def _reading(res) -> dict:
     cheap = min(ok, key=lambda r: r["time_per_shot_s"])
     raw5 = next(r for r in p if r["sampling_rate_hz"] == 5e3 and not r["refine"]
                 and r["lowpass_hz"] is None)
-    return {
+    out = {}
+    if res.get("impacts"):
+        im = res["impacts"]
+        rows = [r for r in im["rows"] if r["n_impacts"] < im["n_available"]]
+        def fmt(r):
+            return (f"{r['n_impacts']} impacts ({r['wall_s']:.0f} s of one core): gamma1 "
+                    f"{r['gamma1_rel_rms_error']:.0%}, gamma2 {r['gamma2_rel_rms_error']:.0%}, "
+                    f"beta0 {r['beta0_rel_rms_error']:.0%}, k {r['k_rel_rms_error']:.0%}")
+        out["impacts"] = (
+            f"Relative rms scatter against all {im['n_available']} impacts: "
+            + "; ".join(fmt(r) for r in rows if r["n_impacts"] in (3, 5))
+            + ". With 1-2 impacts k scatters by "
+            + ", ".join(f"{r['k_rel_rms_error']:.0%}" for r in rows if r["n_impacts"] <= 2)
+            + ". Subsets come from the same "
+              f"{im['n_available']} impacts, so sizes close to it understate the scatter.")
+    return out | {
         "k": f"Linear propagation takes {lin['time_s'] * 1e3:.1f} ms but misplaces the skewed "
              f"interval by {lin['interval_error']:.4f}; Monte Carlo reaches 1e-4 on the interval "
              f"ends at {good['n_draws']:.0e} draws ({good['time_s']:.2f} s). Use Monte Carlo with "
@@ -166,13 +248,24 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--fast", action="store_true")
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "accuracy_cost")
+    ap.add_argument("--dem-run", type=Path, default=None,
+                    help="a finished `dem reproduce` run folder: refit subsets of its impacts")
     a = ap.parse_args(argv)
     a.out.mkdir(parents=True, exist_ok=True)
     res = {"k": k_section(a.fast), "pick": pick_section(a.fast), "fast": a.fast}
+    if a.dem_run is not None:
+        res["impacts"] = impacts_section(a.dem_run, 4 if a.fast else 8)
     res["reading"] = _reading(res)
     figs = _plots(res, a.out)
     (a.out / "accuracy_cost.json").write_text(json.dumps(res, indent=2, default=float) + "\n")
     img = {k: base64.b64encode(v.read_bytes()).decode() for k, v in figs.items()}
+    imp_html = ""
+    if "impacts" in img:
+        im = res["impacts"]
+        imp_html = (f"<h2>DEM: number of impacts</h2><img src='data:image/png;base64,{img['impacts']}'>"
+                    f"<p>{res['reading']['impacts']}</p><p>Random subsets of the "
+                    f"{im['n_available']} impacts at {im['speed_mps']:g} m/s of {im['run_dir']} "
+                    f"refitted; one impact costs {im['impact_wall_s']:.0f} s on one core.</p>")
     html = f"""<!doctype html><html><head><meta charset="utf-8"><title>What accuracy costs in
 time</title><style>body{{font-family:sans-serif;max-width:900px;margin:2em auto}}img{{width:70%}}
 </style></head><body><h1>What accuracy costs in time</h1>
@@ -183,8 +276,9 @@ time</title><style>body{{font-family:sans-serif;max-width:900px;margin:2em auto}
 <p>Synthetic shots: {res['pick']['n_shots']} impulses of {res['pick']['pulse_s'] * 1e3:g} ms,
 noise {res['pick']['noise_mps2'] * 1e3:g} mm/s2; decimation from 50 kS/s with a zero-phase
 anti-alias low-pass at 0.4 fs (not timed); the time is that of the reduction of each record.</p>
-<p>Still to come (issue 7): DEM time step, bed size, number of impacts and stiffness against
-the fitted exponents and k.</p></body></html>"""
+{imp_html}
+<p>Still to come (issue 7): DEM time step, bed size and stiffness against the fitted exponents
+and k.</p></body></html>"""
     (a.out / "index.html").write_text(html)
     for k, v in res["reading"].items():
         print(f"{k}: {v}")
