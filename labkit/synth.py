@@ -219,8 +219,7 @@ def _write_picoscope(path, t, x, onset_s, cfg):
 
 def _write_daq_tab(path, t, x, cfg):
     us = t * 1e6
-    g = x / cfg.gravity_mps2 if cfg.gravity_mps2 else x
-    g = x / STANDARD_GRAVITY_MPS2
+    g = x / STANDARD_GRAVITY_MPS2  # the unit "g" of a file is standard gravity
     out = ["# DAQ export", f"# rate: {cfg.sampling_rate_hz:g} Hz", "Time (us)\tacc_g"]
     out += [f"{a:.3f}\t{b:.9e}" for a, b in zip(us, g, strict=True)]
     atomic_write_text(path, "\n".join(out) + "\n")
