@@ -143,6 +143,48 @@ def impacts_section(run_dir: Path, subsets: int = 8) -> dict:
             "impact_wall_s": t_imp, "full": full, "rows": rows}
 
 
+def dt_section(run_dir: Path, fractions=(10, 25, 50, 100, 200)) -> dict:
+    """Time step: the impacts at the fit speed of a finished ``dem reproduce`` run, rerun from
+    its bed with dt = t_c / N; gamma1, gamma2, beta0 and k against the finest dt, against wall
+    time."""
+    import time as _time
+
+    from dem.engine import contact_time
+    from dem.ensemble import plan_impacts, run_ensemble
+    from dem.fit import fit_attenuation, load_impacts
+    from dem.scene import parse_scene
+
+    settings = json.loads((run_dir / "reproduce_settings.json").read_text())
+    z = np.load(run_dir / "bed.npz")
+    doc = json.loads(str(z["scene_toml"]))
+    scene = parse_scene(doc, json.dumps(doc))
+    tc = contact_time(scene)
+    d = doc["particles"]["diameter_m"]
+    v = settings["fit_speed_mps"]
+    n_imp = min(settings["impacts_per_speed"], 4)
+    kw = dict(speed_mps=v, z_range=tuple(settings["fit_z_range"]), r_max=settings["fit_r_max"])
+    rows = []
+    for frac in fractions:
+        sub = run_dir / "dt_study" / f"tc_over_{frac}"
+        sub.mkdir(parents=True, exist_ok=True)
+        specs = plan_impacts(sub, [v], n_imp, settings["impact_radius_m"], doc["particles"]["seed"])
+        t0 = _time.perf_counter()
+        res = run_ensemble(run_dir / "bed.npz", json.dumps(doc), specs, settings["duration_s"],
+                           progress=False, dt_s=tc / frac)
+        wall = sum(float(np.load(sp.path)["wall_s"]) for sp in specs)
+        law = fit_attenuation(load_impacts(sub), d, d, **kw).law
+        rows.append({"dt_over_tc": 1 / frac, "dt_s": tc / frac, "impacts": n_imp,
+                     "wall_s_one_core": wall, "elapsed_s": _time.perf_counter() - t0,
+                     "failed": len(res["failed"]), "gamma1": law.gamma1, "gamma2": law.gamma2,
+                     "beta0": law.beta0, "k": k_from_attenuation(law, method="linear").k,
+                     "stderr": law.stderr})
+    ref = rows[-1]
+    for r in rows:
+        for q in ("gamma1", "gamma2", "beta0", "k"):
+            r[f"{q}_rel_error"] = abs(r[q] - ref[q]) / abs(ref[q])
+    return {"run_dir": str(run_dir), "contact_time_s": tc, "speed_mps": v, "rows": rows}
+
+
 def _plots(res, out: Path):
     figs = {}
     k = res["k"]["rows"]
@@ -202,6 +244,25 @@ def _plots(res, out: Path):
         fig.savefig(out / "dem_impacts.png", dpi=130)
         plt.close(fig)
         figs["impacts"] = out / "dem_impacts.png"
+    if res.get("dt"):
+        rows = res["dt"]["rows"][:-1]
+        fig, ax = plt.subplots(figsize=(5.5, 4))
+        for q in ("gamma1", "gamma2", "beta0", "k"):
+            ax.plot([r["wall_s_one_core"] for r in rows], [max(r[f"{q}_rel_error"], 1e-6) for r in rows],
+                    "o-", label=q)
+        for r in rows:
+            ax.annotate(f"tc/{round(1 / r['dt_over_tc'])}", (r["wall_s_one_core"], max(r["k_rel_error"], 1e-6)),
+                        fontsize=7)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("wall time of the impacts, one core [s]")
+        ax.set_ylabel("relative difference from dt = t_c/200 [-]")
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3, which="both")
+        fig.tight_layout()
+        fig.savefig(out / "dem_dt.png", dpi=130)
+        plt.close(fig)
+        figs["dt"] = out / "dem_dt.png"
     return figs
 
 
@@ -216,6 +277,16 @@ def _reading(res) -> dict:
     raw5 = next(r for r in p if r["sampling_rate_hz"] == 5e3 and not r["refine"]
                 and r["lowpass_hz"] is None)
     out = {}
+    if res.get("dt"):
+        rows = res["dt"]["rows"]
+        parts = [f"t_c/{round(1 / r['dt_over_tc'])}: k {r['k_rel_error']:.1%}, gamma1 "
+                 f"{r['gamma1_rel_error']:.1%} ({r['wall_s_one_core']:.0f} s)" for r in rows[:-1]]
+        st = rows[-1]["stderr"]
+        out["dt"] = ("Difference from t_c/200 with the same impact points: " + "; ".join(parts)
+                     + f". For scale, the fit's own 1-sigma error of gamma1 is {st['gamma1']:.2g} "
+                     f"(of {rows[-1]['gamma1']:.3g}). Where the differences do not fall steadily "
+                     "with dt, the impact's chaotic dynamics make another dt act like another "
+                     "realisation: read them against the scatter between impacts (next section).")
     if res.get("impacts"):
         im = res["impacts"]
         rows = [r for r in im["rows"] if r["n_impacts"] < im["n_available"]]
@@ -250,19 +321,27 @@ def main(argv=None):
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "accuracy_cost")
     ap.add_argument("--dem-run", type=Path, default=None,
                     help="a finished `dem reproduce` run folder: refit subsets of its impacts")
+    ap.add_argument("--dem-dt-run", type=Path, default=None,
+                    help="a finished `dem reproduce` run folder: rerun its impacts at dt = t_c/10..t_c/200")
     a = ap.parse_args(argv)
     a.out.mkdir(parents=True, exist_ok=True)
     res = {"k": k_section(a.fast), "pick": pick_section(a.fast), "fast": a.fast}
     if a.dem_run is not None:
         res["impacts"] = impacts_section(a.dem_run, 4 if a.fast else 8)
+    if a.dem_dt_run is not None:
+        res["dt"] = dt_section(a.dem_dt_run)
     res["reading"] = _reading(res)
     figs = _plots(res, a.out)
     (a.out / "accuracy_cost.json").write_text(json.dumps(res, indent=2, default=float) + "\n")
     img = {k: base64.b64encode(v.read_bytes()).decode() for k, v in figs.items()}
     imp_html = ""
+    if "dt" in img:
+        imp_html += (f"<h2>DEM: time step</h2><img src='data:image/png;base64,{img['dt']}'>"
+                     f"<p>{res['reading']['dt']}</p><p>Run folder {res['dt']['run_dir']}: the "
+                     "impacts at the fit speed rerun from its bed at each dt, same impact points.</p>")
     if "impacts" in img:
         im = res["impacts"]
-        imp_html = (f"<h2>DEM: number of impacts</h2><img src='data:image/png;base64,{img['impacts']}'>"
+        imp_html += (f"<h2>DEM: number of impacts</h2><img src='data:image/png;base64,{img['impacts']}'>"
                     f"<p>{res['reading']['impacts']}</p><p>Random subsets of the "
                     f"{im['n_available']} impacts at {im['speed_mps']:g} m/s of {im['run_dir']} "
                     f"refitted; one impact costs {im['impact_wall_s']:.0f} s on one core.</p>")
@@ -277,8 +356,8 @@ time</title><style>body{{font-family:sans-serif;max-width:900px;margin:2em auto}
 noise {res['pick']['noise_mps2'] * 1e3:g} mm/s2; decimation from 50 kS/s with a zero-phase
 anti-alias low-pass at 0.4 fs (not timed); the time is that of the reduction of each record.</p>
 {imp_html}
-<p>Still to come (issue 7): DEM time step, bed size and stiffness against the fitted exponents
-and k.</p></body></html>"""
+<p>Still to come (issue 7): DEM bed size and stiffness against the fitted exponents and k, and
+the time step on the paper-size bed.</p></body></html>"""
     (a.out / "index.html").write_text(html)
     for k, v in res["reading"].items():
         print(f"{k}: {v}")

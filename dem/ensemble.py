@@ -47,8 +47,12 @@ def plan_impacts(out_dir, speeds, per_speed: int, radius_m: float, seed: int) ->
     return specs
 
 
-def impact_task(bed_path: str, scene_doc: str, spec: ImpactSpec, duration_s: float) -> dict:
-    """Run one impact from the settled bed and write its probe arrays (atomically)."""
+def impact_task(bed_path: str, scene_doc: str, spec: ImpactSpec, duration_s: float,
+                dt_s: float | None = None) -> dict:
+    """Run one impact from the settled bed and write its probe arrays (atomically).
+
+    ``dt_s`` [s] overrides the scene's time step for this impact (the bed does not depend on
+    it), for time-step studies."""
     import numba
 
     from .engine import ImpactStage, load_checkpoint, run_impact
@@ -57,6 +61,8 @@ def impact_task(bed_path: str, scene_doc: str, spec: ImpactSpec, duration_s: flo
     numba.set_num_threads(1)
     scene = parse_scene(json.loads(scene_doc), scene_doc)
     sim = load_checkpoint(bed_path, scene, threads=1)
+    if dt_s is not None:
+        sim.dt = float(dt_s)
     d = scene.particles.diameter_m
     stage = ImpactStage(diameter_m=d, mass_kg=scene.particles.mean_mass_kg,
                         position_m=(spec.x_m, spec.y_m, "surface+0.05d"),
@@ -67,7 +73,8 @@ def impact_task(bed_path: str, scene_doc: str, spec: ImpactSpec, duration_s: flo
     arrays = {k: np.asarray(v) for k, v in b.items()}
     arrays.update(speed_mps=spec.speed_mps, impact_xy_m=np.array([spec.x_m, spec.y_m]),
                   index=spec.index, wall_s=time.perf_counter() - t0, steps=info["steps"],
-                  escaped=info["escaped"], projectile_start_m=np.array(info["projectile_start_m"]))
+                  escaped=info["escaped"], projectile_start_m=np.array(info["projectile_start_m"]),
+                  dt_s=sim.dt)
     path = Path(spec.path)
     if not path.parent.is_dir():
         raise FileNotFoundError(f"{path.parent}: no such folder")
@@ -76,16 +83,17 @@ def impact_task(bed_path: str, scene_doc: str, spec: ImpactSpec, duration_s: flo
             "pid": os.getpid()}
 
 
-def _safe_task(bed_path, scene_doc, spec, duration_s):
+def _safe_task(bed_path, scene_doc, spec, duration_s, dt_s=None):
     try:
-        return {"ok": True, **impact_task(bed_path, scene_doc, spec, duration_s)}
+        return {"ok": True, **impact_task(bed_path, scene_doc, spec, duration_s, dt_s)}
     except Exception as exc:  # noqa: BLE001 - reported, the ensemble goes on
         return {"ok": False, "path": spec.path, "error": f"{type(exc).__name__}: {exc}",
                 "traceback": traceback.format_exc()}
 
 
 def run_ensemble(bed_path, scene_doc: str, specs, duration_s: float, scheduler: str | None = None,
-                 n_workers: int | None = None, progress: bool = True) -> dict:
+                 n_workers: int | None = None, progress: bool = True,
+                 dt_s: float | None = None) -> dict:
     """Run the impacts not yet done; returns {'done': [...], 'skipped': [...], 'failed': [...]}."""
     from dask.distributed import Client, LocalCluster, as_completed
     from tqdm.auto import tqdm
@@ -104,7 +112,7 @@ def run_ensemble(bed_path, scene_doc: str, specs, duration_s: float, scheduler: 
                                dashboard_address=None, silence_logs=40)
         client = Client(cluster)
     try:
-        futures = [client.submit(_safe_task, str(bed_path), scene_doc, s, duration_s,
+        futures = [client.submit(_safe_task, str(bed_path), scene_doc, s, duration_s, dt_s,
                                  pure=False, key=f"impact-{Path(s.path).stem}") for s in todo]
         bar = tqdm(total=len(futures), desc="impacts", unit="impact", disable=not progress)
         for fut in as_completed(futures):
