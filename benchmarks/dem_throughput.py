@@ -1,9 +1,9 @@
 """DEM throughput on the paper's bed, for each effect switched on against the bare scene.
 
-The bed: 32,768 spheres, d = 10 mm, 1 g, in a roofless cylinder of radius 20 d, poured with a
-soft linear spring (k_n = 2e5 N/m, fast), then relaxed with the stiff law (k_n = 2e7 N/m,
-e = 0.9) and viscous drag (3 ms at 10 kg/s) and run free briefly (DEM_NOTES: a bed settled
-with soft springs pops when switched to stiff ones). The bed is cached in
+The bed: 32,768 spheres, d = 10 mm, 1 g, in a roofless cylinder of radius 20 d, prepared as
+the ``paper`` preset prepares it (dem.reproduce.prepare_bed: poured with a soft linear spring,
+relaxed with the stiff law k_n = 2e7 N/m, e = 0.9, and viscous drag, then run free; DEM_NOTES:
+a bed settled with soft springs pops when switched to stiff ones). The bed is cached in
 ``benchmarks/.cache/`` (bulk data, not committed).
 
 Timed: the impact phase (a 1 g sphere at 40 m/s onto the bed centre), ``--steps`` steps
@@ -19,16 +19,15 @@ from __future__ import annotations
 import argparse
 import json
 import platform
-import time
 from pathlib import Path
 
 import numba
 import numpy as np
 
 from dem import __version__
-from dem.engine import Simulation, load_checkpoint, run_pour, save_checkpoint
-from dem.run import initial_state
-from dem.scene import ImpactStage, PourStage, parse_scene
+from dem.engine import Simulation, load_checkpoint
+from dem.reproduce import load_preset, prepare_bed
+from dem.scene import ImpactStage, parse_scene
 
 ROOT = Path(__file__).resolve().parents[1]
 D = 0.01
@@ -63,27 +62,12 @@ def doc(count, law="hooke", kn=2e7, friction=False, cohesion=False, probes=False
 
 
 def make_bed(count: int, cache: Path, progress=True) -> Path:
-    path = cache / f"bed_{count}.npz"
-    if path.exists():
-        return path
-    cache.mkdir(parents=True, exist_ok=True)
-    soft = doc(count, kn=2e5, e=0.5)
-    soft["time"] = {"dt_fraction": 0.03, "max_speed_mps": 5.0}
-    sc = parse_scene(soft, json.dumps(soft))
-    sim = Simulation(sc, initial_state(sc, spacing=1.05))
-    t0 = time.perf_counter()
-    info = run_pour(sim, PourStage(ke_threshold_J=1e-6, max_time_s=1.5, min_time_s=0.3,
-                                   relax_damping_kgps=0.002), progress)
-    print(f"pour (soft, k_n = 2e5 N/m): {info} in {time.perf_counter() - t0:.0f} s")
-    stiff = doc(count)
-    sc2 = parse_scene(stiff, json.dumps(stiff))
-    sim2 = Simulation(sc2, sim.state, dt=3e-7)
-    t0 = time.perf_counter()
-    info = run_pour(sim2, PourStage(ke_threshold_J=1e-3, max_time_s=3e-3, min_time_s=3e-3,
-                                    relax_damping_kgps=10.0), progress)
-    run_pour(sim2, PourStage(ke_threshold_J=1e-3, max_time_s=1e-3, min_time_s=1e-3), progress)
-    print(f"relax (stiff, drag 10 kg/s, 3 ms, then 1 ms free) in {time.perf_counter() - t0:.0f} s")
-    save_checkpoint(path, sim2, {"note": "benchmark bed"})
+    """The paper preset's bed preparation (dem.reproduce.prepare_bed) on this benchmark's scene."""
+    _, rep, _ = load_preset("paper")
+    path, info = prepare_bed(doc(count), rep, cache / f"bed_{count}", progress)
+    if info:
+        print(f"bed of {count}: pour {info['pour']['wall_s']:.0f} s, relax and free run, "
+              f"{info['wall_s']:.0f} s in all")
     return path
 
 

@@ -27,7 +27,7 @@ import numpy as np
 from scipy.constants import g as STANDARD_GRAVITY_MPS2
 
 __all__ = ["EnsembleProfiles", "load_impacts", "ensemble_profiles", "fit_power_law",
-           "fit_gaussian", "fit_attenuation", "AttenuationFit"]
+           "fit_gaussian", "beta_profile", "fit_attenuation", "AttenuationFit"]
 
 
 def load_impacts(run_dir) -> list[dict]:
@@ -141,6 +141,23 @@ def fit_gaussian(r, y, y_err, r_max=17.0):
     return res.params["A"].value, b.value, (b.stderr if b.stderr is not None else np.nan), res
 
 
+def beta_profile(profile: EnsembleProfiles, r_max: float = 17.0):
+    """beta(z~) from a Gaussian fit at each depth: (z~, beta, beta_err, warnings); depths with
+    fewer than 3 usable radial points are left out."""
+    betas, berrs, zs, warn = [], [], [], []
+    for k, z in enumerate(profile.z_tilde):
+        try:
+            _, b, be, res = fit_gaussian(profile.r_tilde, profile.mean[:, k], profile.sem[:, k],
+                                         r_max)
+        except (ValueError, TypeError):
+            continue
+        betas.append(b)
+        berrs.append(be)
+        zs.append(z)
+        warn += [f"z~ = {z:g}: {w}" for w in _bound_warnings(res)]
+    return np.array(zs), np.array(betas), np.array(berrs), warn
+
+
 @dataclass
 class AttenuationFit:
     """Everything a fit produced: the law, the per-depth betas, warnings."""
@@ -171,17 +188,8 @@ def fit_attenuation(impacts: list[dict], diameter_m: float, projectile_diameter_
     warn = []
     a0, g1, cov_a, res_a, _ = fit_power_law(p.z_tilde, p.mean[0], p.sem[0], z_range)
     warn += _bound_warnings(res_a)
-    betas, berrs, zs = [], [], []
-    for k, z in enumerate(p.z_tilde):
-        try:
-            _, b, be, res = fit_gaussian(p.r_tilde, p.mean[:, k], p.sem[:, k], r_max)
-        except (ValueError, TypeError):
-            continue
-        betas.append(b)
-        berrs.append(be)
-        zs.append(z)
-        warn += [f"z~ = {z:g}: {w}" for w in _bound_warnings(res)]
-    betas, berrs, zs = np.array(betas), np.array(berrs), np.array(zs)
+    zs, betas, berrs, bw = beta_profile(p, r_max)
+    warn += bw
     b0, g2, cov_b, res_b, _ = fit_power_law(zs, betas, berrs, z_range)
     warn += _bound_warnings(res_b)
     cov = np.zeros((4, 4))

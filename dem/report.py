@@ -13,7 +13,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .fit import ensemble_profiles, fit_gaussian, load_impacts  # noqa: E402
+from .fit import beta_profile, ensemble_profiles, fit_gaussian, load_impacts  # noqa: E402
 
 __all__ = ["write_dem_report", "PAPER_VALUES"]
 
@@ -88,15 +88,7 @@ def write_dem_report(run_dir, report_dir, summary: dict) -> Path:
     # Fig. 3c: beta against z~
     fig, ax = plt.subplots(figsize=(5.5, 4.2))
     for v, q in prof.items():
-        zs, bs, es = [], [], []
-        for k, zt in enumerate(q.z_tilde):
-            try:
-                _, b, be, _ = fit_gaussian(q.r_tilde, q.mean[:, k], q.sem[:, k], rmax)
-            except ValueError:
-                continue
-            zs.append(zt)
-            bs.append(b)
-            es.append(be)
+        zs, bs, es, _ = beta_profile(q, rmax)
         ax.errorbar(zs, bs, yerr=es, fmt="D" if v == vfit else "s", mfc="none", capsize=2,
                     label=f"V = {v:g} m/s")
     ax.plot(zz, law.beta0 * zz ** (-law.gamma2), "k-",
