@@ -249,12 +249,19 @@ class Simulation:
         Steps between stability and wall checks.
     reorder : bool
         Sort the particles in memory by cell at every rebuild (locality). ``state.ids`` keeps
-        each particle's identity; ``perm`` maps current indices to the order given.
+        each particle's identity; ``perm`` maps current indices to the order given. A
+        scene with reordering computes each pair once (the half-list kernels); without
+        reordering it falls back to the full list (each pair from both sides).
+    x_ref : (N, 3) array, optional
+        Positions of the last neighbour-list rebuild of a run being continued [m], in the
+        state's order (a restart: the first list is then built where that run built its own,
+        so that the run continues bit for bit; see :func:`load_checkpoint`).
     """
 
     def __init__(self, scene: Scene, state: State, dt: float | None = None,
                  skin: float | None = None, threads: int | None = None,
-                 max_overlap: float = 0.1, check_every: int = 20, reorder: bool = True):
+                 max_overlap: float = 0.1, check_every: int = 20, reorder: bool = True,
+                 x_ref=None):
         self.scene = scene
         self.state = state
         self.dt = float(dt if dt is not None else time_step(scene))
@@ -292,10 +299,12 @@ class Simulation:
         self.cohesion = scene.cohesion is not None
         self.reach = self.skin + (scene.cohesion.rupture_distance_m if self.cohesion else 0.0)
         self.drag = 0.0
-        self._alloc()
+        # each pair once (the half list) needs the memory order by cell (kernels: half list)
+        self.half = self.reorder
+        self._alloc(x_ref)
 
     # -- arrays --------------------------------------------------------------------------
-    def _alloc(self):
+    def _alloc(self, x_ref=None):
         s = self.state
         n = s.n
         self.f = np.zeros((n, 3))
@@ -308,18 +317,26 @@ class Simulation:
         if self.friction:
             self.tq = np.zeros((n, 3))
             self.inv_I = 1.0 / (0.4 * s.m * s.r**2)
-            self.hist = np.zeros((0, 3))
+            self.hist = np.zeros((0, 3))  # springs per full-list entry (full-list kernel)
+            self.hist_h = np.zeros((0, 3))  # ... per half-list entry (half-list kernel)
             self.hist_w = np.zeros((n, self.n_walls, 3))
         self.n_rebuilds = 0
         self.row_cap = getattr(self, "row_cap", 48)
         self.perm = np.arange(n)  # current index -> index in the state as given
-        self.rebuild()
+        if x_ref is not None:
+            x_ref = np.asarray(x_ref, float)
+            if x_ref.shape != s.x.shape:
+                raise ValueError(f"x_ref has shape {x_ref.shape}; the state has {s.x.shape}")
+        self.rebuild(at=x_ref)
         self.compute_forces()
 
     def effects_plan(self) -> dict:
         """The kernels this scene runs each step (what 'only the declared effects' means)."""
-        plan = ["_drift", "_kick", "neighbour list on displacement > skin/2"]
-        plan.append("_pair_forces_friction" if self.friction else "_pair_forces_frictionless")
+        plan = ["_kick_drift", "_kick", "neighbour list on displacement > skin/2"]
+        if self.friction:
+            plan.append("_pair_forces_half_friction" if self.half else "_pair_forces_friction")
+        else:
+            plan.append("_pair_forces_half" if self.half else "_pair_forces_frictionless")
         if self.n_walls:
             plan.append("_wall_forces_friction" if self.friction else "_wall_forces_frictionless")
         if self.cohesion:
@@ -329,54 +346,112 @@ class Simulation:
         return {"kernels": plan, "law": self.scene.contact.law, "reach_m": self.reach,
                 "gravity": bool(np.any(self.g)), "probes": sorted(self.scene.probes)}
 
-    def rebuild(self):
-        """Cell list -> (reorder particles by cell) -> Verlet list -> wall candidates."""
+    def rebuild(self, at=None):
+        """Cell list -> (reorder particles by cell) -> Verlet list (-> half list) -> wall
+        candidates, at the current positions or at ``at`` (a restart's x_ref)."""
         s = self.state
         act = s.active
         if not act.any():
             self.start = np.zeros(s.n + 1, np.int64)
             self.nbr = np.zeros(0, np.int64)
             self.wall_cand = np.zeros(0, np.int64)
+            if self.half:
+                self._set_half(np.zeros(2, np.int64), s.x)
+            if self.friction:
+                self.set_history_full(np.zeros((0, 3)))
             return
-        xa = s.x if act.all() else s.x[act]
+        pos = s.x if at is None else at
+        xa = pos if act.all() else pos[act]
         lo = xa.min(0) - 1e-9
         hi = xa.max(0) + 1e-9
         cell = 2 * float(s.r.max()) + self.reach
         ncell = np.maximum(1, np.minimum(((hi - lo) / cell).astype(np.int64), 256))
-        cs, ci = K._build_cells(s.x, act, lo, cell, ncell)
+        cs, ci = K._build_cells(pos, act, lo, cell, ncell)
         old_start = self.start
         old_nbr_ids = s.ids[self.nbr] if self.friction and len(self.nbr) else None
+        old_hist = self.history_full() if old_nbr_ids is not None else None
         old_row = np.arange(s.n)
         if self.reorder:
             order = np.concatenate([ci, np.nonzero(~act)[0]]) if not act.all() else ci
             if not np.array_equal(order, old_row):
                 self._permute(order)
                 old_row = order
+                pos = s.x if at is None else np.ascontiguousarray(at[order])
             ci = np.arange(len(ci), dtype=np.int64)
             act = s.active
         while True:
-            start, nbr, over = K._build_neighbors(s.x, s.r, s.ids, act, lo, cell, ncell, cs, ci,
+            start, nbr, over = K._build_neighbors(pos, s.r, s.ids, act, lo, cell, ncell, cs, ci,
                                                   self.reach, self.row_cap)
             if over <= self.row_cap:
                 break
             self.row_cap = int(over) + 16
         if self.friction:
-            if old_nbr_ids is not None and len(self.hist):
-                self.hist = K._remap_history(old_start, old_nbr_ids, self.hist, old_row, start,
-                                             s.ids[nbr])
+            if old_hist is not None and len(old_hist):
+                hist = K._remap_history(old_start, old_nbr_ids, old_hist, old_row, start,
+                                        s.ids[nbr])
             else:
-                self.hist = np.zeros((len(nbr), 3))
+                hist = np.zeros((len(nbr), 3))
         self.start, self.nbr = start, nbr
+        if self.half:
+            # chunks: the rows of each layer of cells (z-major cell order: layers are contiguous)
+            self._set_half(cs[::ncell[0] * ncell[1]], pos)
+        if self.friction:
+            self.set_history_full(hist)
         if self.n_walls:
-            cand = self._wall_candidates(act)
+            cand = self._wall_candidates(act, pos)
             if self.friction:
                 # springs of particles that left every wall's reach are zero
                 keep = np.zeros(s.n, bool)
                 keep[cand] = True
                 self.hist_w[~keep] = 0.0
             self.wall_cand = cand
-        self.x_ref[:] = s.x
+        self.x_ref[:] = pos
         self.n_rebuilds += 1
+
+    def _set_half(self, chunk, pos):
+        s = self.state
+        self.hstart, self.hnbr, self.damp, self.reff, work, self.hsrc = K._half_list(
+            pos, self.start, self.nbr, s.r, s.m, self.law, self.kn, self.ce, self.estar, self.de)
+        self.work = np.concatenate([[0], np.cumsum(work)])
+        self.inv2r = 0.5 / s.r
+        self.chunk = np.ascontiguousarray(chunk, np.int64)
+        self.hcap = int(np.diff(self.hstart).max()) if s.n else 0
+        self._groups_for = None
+
+    def history_full(self) -> np.ndarray:
+        """Tangential springs per entry of the full list (i relative to j) [m], whichever list
+        the kernels keep them on (checkpoints store this form, keyed by particle ids)."""
+        if not self.half:
+            return self.hist
+        if not len(self.nbr):
+            return np.zeros((0, 3))
+        return K._half_to_full_hist(self.start, self.nbr, self.hstart, self.hnbr, self.hist_h)
+
+    def set_history_full(self, hist: np.ndarray):
+        """Set the springs from the full-list form (:meth:`history_full`)."""
+        if self.half:
+            self.hist_h = np.ascontiguousarray(hist[self.hsrc]) if len(self.hsrc) else \
+                np.zeros((0, 3))
+        else:
+            self.hist = hist
+
+    def _half_groups(self) -> np.ndarray:
+        """(2, T+1): for each phase, which of its chunks each of T tasks takes, by equal
+        shares of work (list entries and contacts at the rebuild; T = numba's thread count;
+        any grouping gives the same result)."""
+        t = numba.get_num_threads()
+        if self._groups_for == t:
+            return self.groups
+        nch = len(self.chunk) - 1
+        g = np.zeros((2, t + 1), np.int64)
+        for ph in range(2):
+            idx = np.arange(ph, nch, 2)
+            work = self.work[self.chunk[idx + 1]] - self.work[self.chunk[idx]]
+            cum = np.concatenate([[0], np.cumsum(work)])
+            g[ph, 1:t] = np.searchsorted(cum, cum[-1] * np.arange(1, t) / t)
+            g[ph, t] = len(idx)
+        self.groups, self._groups_for = np.maximum.accumulate(g, axis=1), t
+        return self.groups
 
     #: per-particle arrays of the Simulation that move with the particles
     _PER_PARTICLE = ("f", "maxov", "disp2", "inv_m", "x_ref", "tq", "inv_I", "hist_w")
@@ -391,16 +466,16 @@ class Simulation:
                 setattr(self, name, np.ascontiguousarray(getattr(self, name)[order]))
         self.perm = self.perm[order]
 
-    def _wall_candidates(self, act):
-        """Particles within the skin of some wall (vectorised; the wall kernels visit only
-        these until the next rebuild)."""
+    def _wall_candidates(self, act, pos):
+        """Particles within the skin of some wall at positions ``pos`` (vectorised; the wall
+        kernels visit only these until the next rebuild)."""
         s = self.state
         near = np.zeros(s.n, bool)
         lim = s.r + self.skin
         for p in self.planes:
-            near |= (s.x - p[:3]) @ p[3:] < lim
+            near |= (pos - p[:3]) @ p[3:] < lim
         if len(self.radii):
-            rho = np.hypot(s.x[:, 0], s.x[:, 1])
+            rho = np.hypot(pos[:, 0], pos[:, 1])
             for R in self.radii:
                 near |= (R - rho) < lim
         return np.nonzero(near & act)[0]
@@ -409,19 +484,32 @@ class Simulation:
         s = self.state
         if self.friction:
             fr = self.scene.friction
-            K._pair_forces_friction(s.x, s.v, s.w, s.r, s.m, self.start, self.nbr, self.law,
-                                    self.kn, self.ce, self.estar, self.de,
-                                    fr.tangential_stiffness_ratio, fr.mu_pp, self.dt, self.hist,
-                                    self.f, self.tq, self.maxov)
+            if self.half:
+                K._pair_forces_half_friction(
+                    s.x, s.v, s.w, s.r, self.inv2r, self.hstart, self.hnbr, self.damp, self.reff,
+                    self.law, self.kn, self.estar, fr.tangential_stiffness_ratio, fr.mu_pp,
+                    self.dt, self.chunk, self._half_groups(), self.hcap, self.hist_h, self.f,
+                    self.tq, self.maxov)
+            else:
+                K._pair_forces_friction(s.x, s.v, s.w, s.r, s.m, self.start, self.nbr,
+                                        self.law, self.kn, self.ce, self.estar, self.de,
+                                        fr.tangential_stiffness_ratio, fr.mu_pp, self.dt,
+                                        self.hist, self.f, self.tq, self.maxov)
             if self.n_walls:
                 K._wall_forces_friction(s.x, s.v, s.w, s.r, s.m, self.wall_cand, self.planes,
                                         self.radii, self.law, self.kn, self.ce, self.estar,
                                         self.de, fr.tangential_stiffness_ratio, fr.mu_pw,
                                         self.dt, self.hist_w, self.f, self.tq, self.maxov)
         else:
-            K._pair_forces_frictionless(s.x, s.v, s.r, s.m, self.start, self.nbr, self.law,
-                                        self.kn, self.ce, self.estar, self.de, self.f,
-                                        self.maxov)
+            if self.half:
+                K._pair_forces_half(s.x, s.v, s.r, self.inv2r, self.hstart, self.hnbr,
+                                    self.damp, self.reff, self.law, self.kn, self.estar,
+                                    self.chunk, self._half_groups(), self.hcap, self.f,
+                                    self.maxov)
+            else:
+                K._pair_forces_frictionless(s.x, s.v, s.r, s.m, self.start, self.nbr, self.law,
+                                            self.kn, self.ce, self.estar, self.de, self.f,
+                                            self.maxov)
             if self.n_walls:
                 K._wall_forces_frictionless(s.x, s.v, s.r, s.m, self.wall_cand, self.planes,
                                             self.radii, self.law, self.kn, self.ce, self.estar,
@@ -443,11 +531,10 @@ class Simulation:
         dt, half = self.dt, 0.5 * self.dt
         half_skin2 = (0.5 * self.skin) ** 2
         for k in range(n_steps):
-            K._kick(s.v, self.f, self.inv_m, self.g, self.drag, half, s.active)
             if self.friction:
                 K._kick_rot(s.w, self.tq, self.inv_I, half, s.active)
-            K._drift(s.x, s.v, dt, s.active, self.x_ref, self.disp2)
-            if self.disp2.max() > half_skin2:
+            if K._kick_drift(s.x, s.v, self.f, self.inv_m, self.g, self.drag, half, dt, s.active,
+                             self.x_ref, self.disp2) > half_skin2:
                 self.rebuild()
             self.compute_forces()
             K._kick(s.v, self.f, self.inv_m, self.g, self.drag, half, s.active)
@@ -466,13 +553,16 @@ class Simulation:
 
     # -- checks --------------------------------------------------------------------------
     def check(self):
-        """Stability, walls and the open top (called every ``check_every`` steps)."""
+        """Stability, walls and the open top (called every ``check_every`` steps; one pass
+        over the particles, the messages are built only when something is wrong)."""
         s = self.state
-        i = int(np.argmax(self.maxov))
-        bad = ~np.isfinite(s.x).all(1) & s.active
-        if bad.any() or self.maxov[i] > self.max_overlap:
-            if bad.any():
-                i = int(np.argmax(bad))
+        top = self.scene.domain_top_m
+        i, i_nan, k_pl, i_pl, i_cy, n_top = K._scan(s.x, s.r, s.active, self.maxov, self.planes,
+                                                    self.radii, top if math.isfinite(top)
+                                                    else np.inf)
+        if i_nan >= 0 or self.maxov[i] > self.max_overlap:
+            if i_nan >= 0:
+                i = i_nan
                 what = "a non-finite position"
             else:
                 what = (f"an overlap of {self.maxov[i]:.3g} diameters (limit "
@@ -482,25 +572,18 @@ class Simulation:
                 f"unstable at step {s.step} (t = {s.t:.6g} s): particle {int(s.ids[i])} has "
                 f"{what}; largest speed {vmax:.3g} m/s. Try dt = {0.5 * self.dt:.3g} s (now "
                 f"{self.dt:.3g} s), or a stiffer contact law if the overlap grows at every dt.")
-        # walls: a centre beyond a wall by more than a radius went through it
-        for k in range(len(self.planes)):
-            p = self.planes[k]
-            gap = (s.x - p[:3]) @ p[3:]
-            out = (gap < -s.r) & s.active
-            if out.any():
-                i = int(np.argmax(out))
-                raise WallBreach(f"step {s.step} (t = {s.t:.6g} s): particle {int(s.ids[i])} "
-                                 f"went through plane wall {k} (gap {gap[i]:.3g} m)")
-        for R in self.radii:
-            rho = np.hypot(s.x[:, 0], s.x[:, 1])
-            out = (rho > R + s.r) & s.active
-            if out.any():
-                i = int(np.argmax(out))
-                raise WallBreach(f"step {s.step} (t = {s.t:.6g} s): particle {int(s.ids[i])} "
-                                 f"went through the cylinder wall (r = {rho[i]:.4g} m > R = "
-                                 f"{R:.4g} m)")
-        top = self.scene.domain_top_m
-        if math.isfinite(top):
+        if i_pl >= 0:
+            p = self.planes[k_pl]
+            gap = float((s.x[i_pl] - p[:3]) @ p[3:])
+            raise WallBreach(f"step {s.step} (t = {s.t:.6g} s): particle {int(s.ids[i_pl])} "
+                             f"went through plane wall {k_pl} (gap {gap:.3g} m)")
+        if i_cy >= 0:
+            rho = float(np.hypot(s.x[i_cy, 0], s.x[i_cy, 1]))
+            R = float(self.radii[np.argmax(rho > self.radii + s.r[i_cy])])
+            raise WallBreach(f"step {s.step} (t = {s.t:.6g} s): particle {int(s.ids[i_cy])} "
+                             f"went through the cylinder wall (r = {rho:.4g} m > R = "
+                             f"{R:.4g} m)")
+        if n_top:
             gone = (s.x[:, 2] > top) & s.active
             if gone.any():
                 ke = 0.5 * s.m[gone] * np.sum(s.v[gone] ** 2, 1)
@@ -686,10 +769,11 @@ def save_checkpoint(path, sim: Simulation, meta: dict | None = None) -> Path:
            "scene_hash": sim.scene.hash, "escaped": s.escaped,
            "escaped_energy_J": s.escaped_energy_J, **(meta or {})}
     arrays = dict(x=s.x, v=s.v, w=s.w, r=s.r, m=s.m, ids=s.ids, kind=s.kind, active=s.active,
-                  f=sim.f, scene_toml=np.array(sim.scene.source), meta=np.array(json.dumps(doc)))
+                  f=sim.f, x_ref=sim.x_ref, scene_toml=np.array(sim.scene.source),
+                  meta=np.array(json.dumps(doc)))
     if sim.friction:
-        arrays.update(tq=sim.tq, nbr_start=sim.start, nbr_ids=s.ids[sim.nbr], hist=sim.hist,
-                      hist_w=sim.hist_w)
+        arrays.update(tq=sim.tq, nbr_start=sim.start, nbr_ids=s.ids[sim.nbr],
+                      hist=sim.history_full(), hist_w=sim.hist_w)
     return atomic_savez(path, **arrays)
 
 
@@ -709,13 +793,15 @@ def load_checkpoint(path, scene: Scene, **sim_kw) -> Simulation:
                z["kind"].copy(), z["active"].copy(), z["w"].copy(), float(meta["t_s"]),
                int(meta["step"]), int(meta["escaped"]), float(meta["escaped_energy_J"]))
     sim_kw.setdefault("dt", float(meta["dt_s"]))
+    if "x_ref" in z.files:  # the first list where the saved run built its last one
+        sim_kw.setdefault("x_ref", z["x_ref"].copy())
     sim = Simulation(scene, st, **sim_kw)
     p = sim.perm  # the construction may have reordered the particles
     sim.f[:] = z["f"][p]
     if sim.friction:
         sim.tq[:] = z["tq"][p]
-        sim.hist = K._remap_history(z["nbr_start"], z["nbr_ids"], z["hist"], p, sim.start,
-                                    sim.state.ids[sim.nbr])
+        sim.set_history_full(K._remap_history(z["nbr_start"], z["nbr_ids"], z["hist"], p,
+                                              sim.start, sim.state.ids[sim.nbr]))
         sim.hist_w[:] = z["hist_w"][p]
     sim.meta = meta
     return sim

@@ -5,9 +5,11 @@ scene never calls the tangential kernels, a scene without cohesion never the cap
 
 Shapes: x, v, f, w (angular velocity), tq (torque): (N, 3) float64; r (radius), m (mass),
 inv_m, inv_I: (N,); active: (N,) bool (False once a particle left through the open top).
-Neighbour lists are full (each pair in both rows) in CSR form, start (N+1,), nbr (M,), each
-row sorted by index, so every particle's force is summed by one thread in a fixed order:
-results do not depend on the thread count or on when the list was rebuilt.
+The neighbour list is full (each pair in both rows) in CSR form, start (N+1,), nbr (M,), each
+row sorted by the neighbours' ids, so every particle's force is summed by one thread in a fixed
+order: results of the full-list kernels (friction, cohesion) do not depend on the thread count
+or on when the list was rebuilt. Frictionless scenes use a half list derived from it (each
+pair once; see "half list" below), whose results do not depend on the thread count either.
 Law codes: 0 hooke, 1 hertz (see :mod:`dem.contact` for the equations).
 """
 
@@ -23,10 +25,10 @@ from .config import NJIT, NJIT_PARALLEL
 
 # ---------------------------------------------------------------------------- cells, lists
 @njit(**NJIT)
-def _cell_of(xi, lo, cell, ncell):
-    cx = int((xi[0] - lo[0]) / cell)
-    cy = int((xi[1] - lo[1]) / cell)
-    cz = int((xi[2] - lo[2]) / cell)
+def _cell_of(x0, x1, x2, lo, cell, ncell):
+    cx = int((x0 - lo[0]) / cell)
+    cy = int((x1 - lo[1]) / cell)
+    cz = int((x2 - lo[2]) / cell)
     cx = min(max(cx, 0), ncell[0] - 1)
     cy = min(max(cy, 0), ncell[1] - 1)
     cz = min(max(cz, 0), ncell[2] - 1)
@@ -42,7 +44,7 @@ def _build_cells(x, active, lo, cell, ncell):
     counts = np.zeros(nc + 1, np.int64)
     for i in range(n):
         if active[i]:
-            cx, cy, cz = _cell_of(x[i], lo, cell, ncell)
+            cx, cy, cz = _cell_of(x[i, 0], x[i, 1], x[i, 2], lo, cell, ncell)
             c = (cz * ncell[1] + cy) * ncell[0] + cx
             cid[i] = c
             counts[c + 1] += 1
@@ -76,7 +78,7 @@ def _build_neighbors(x, r, ids, active, lo, cell, ncell, cell_start, cell_items,
     for i in prange(n):
         if not active[i]:
             continue
-        cx, cy, cz = _cell_of(x[i], lo, cell, ncell)
+        cx, cy, cz = _cell_of(x[i, 0], x[i, 1], x[i, 2], lo, cell, ncell)
         c_n = 0
         xi0 = x[i, 0]
         xi1 = x[i, 1]
@@ -211,44 +213,364 @@ def _pair_forces_frictionless(x, v, r, m, start, nbr, law, kn, ce, estar, de, f,
         maxov[i] = mo
 
 
+# ---------------------------------------------------------------------------- half list
+# Frictionless scenes compute each pair once. The particles are sorted by cell in memory
+# (z-major), so for a pair (i, j > i) particle j lies in i's layer of cells or in the next one.
+# One "chunk" is one layer of cells; a chunk's rows write into their own layer and the next
+# one, so the even chunks can run in parallel, then the odd ones, with no two threads writing
+# the same particle. Within a chunk the rows run in memory order. The order of summation is
+# therefore fixed by the memory order and the cell layers alone: the same for any number of
+# threads and any assignment of chunks to threads (results do not depend on the thread
+# count), but not independent of when the list was rebuilt (a checkpoint keeps the positions
+# of the last rebuild, so that a restart rebuilds the same list: dem.engine.load_checkpoint).
+#: cost of a pair in contact relative to a list entry that is not (measured on the paper's bed:
+#: ~21 ns against ~6 ns per entry, timed per cell layer on a 32k bed)
+WORK_PER_CONTACT = 4
+
+
+@njit(**NJIT_PARALLEL)
+def _half_list(x, start, nbr, r, m, law, kn, ce, estar, de):
+    """From the full list: the entries j > i of each row (sorted by index), with the per-pair
+    constants of the normal law, computed once per rebuild: ``damp`` = ce sqrt(m* k_n) [kg/s]
+    (hooke) or de sqrt(2 E* m*) (hertz; times (R* delta)^(1/4) v_n it is the damping force
+    [N]), and R* [m]. The same expressions as dem.contact. Also the work of each row, for
+    balancing the threads: entries + WORK_PER_CONTACT x (pairs in contact at x), and for each
+    half entry its position in the full list (to carry tangential springs over). Returns
+    (hstart, hnbr, damp, reff, work, hsrc)."""
+    n = start.shape[0] - 1
+    hstart = np.zeros(n + 1, np.int64)
+    for i in prange(n):
+        c = 0
+        for p in range(start[i], start[i + 1]):
+            if nbr[p] > i:
+                c += 1
+        hstart[i + 1] = c
+    for i in range(n):
+        hstart[i + 1] += hstart[i]
+    hnbr = np.empty(hstart[n], np.int64)
+    damp = np.empty(hstart[n])
+    reff = np.empty(hstart[n])
+    work = np.zeros(n, np.int64)
+    hsrc = np.empty(hstart[n], np.int64)
+    for i in prange(n):
+        a = hstart[i]
+        q = a
+        for p in range(start[i], start[i + 1]):
+            if nbr[p] > i:
+                hnbr[q] = nbr[p]
+                hsrc[q] = p
+                q += 1
+        for u in range(a + 1, q):  # insertion sort by index (memory locality)
+            it = hnbr[u]
+            src = hsrc[u]
+            b = u - 1
+            while b >= a and hnbr[b] > it:
+                hnbr[b + 1] = hnbr[b]
+                hsrc[b + 1] = hsrc[b]
+                b -= 1
+            hnbr[b + 1] = it
+            hsrc[b + 1] = src
+        w = q - a
+        for p in range(a, q):
+            j = hnbr[p]
+            d0 = x[j, 0] - x[i, 0]
+            d1 = x[j, 1] - x[i, 1]
+            d2 = x[j, 2] - x[i, 2]
+            rs = r[i] + r[j]
+            if d0 * d0 + d1 * d1 + d2 * d2 < rs * rs:
+                w += WORK_PER_CONTACT
+            m_eff = m[i] * m[j] / (m[i] + m[j])
+            reff[p] = r[i] * r[j] / (r[i] + r[j])
+            if law == 0:
+                damp[p] = ce * math.sqrt(m_eff * kn)
+            else:
+                damp[p] = de * math.sqrt(2.0 * estar * m_eff)
+        work[i] = w
+    return hstart, hnbr, damp, reff, work, hsrc
+
+
 @njit(**NJIT)
-def _tangential(vc0, vc1, vc2, n0, n1, n2, xi, fn, kt, eta_t, mu, dt):
-    """Cundall-Strack spring: update xi (3,) in place, return the tangential force on i."""
+def _find(a, lo, hi, key):
+    """Position of key in the sorted a[lo:hi] (binary search); -1 if absent."""
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if a[mid] < key:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo if lo < a.shape[0] and a[lo] == key else -1
+
+
+@njit(**NJIT_PARALLEL)
+def _half_to_full_hist(start, nbr, hstart, hnbr, hist_h):
+    """Tangential springs of a half list written out for the full list: entry (i, j) holds
+    the half entry's spring, (j, i) its negative (the spring of j relative to i)."""
+    n = start.shape[0] - 1
+    out = np.zeros((nbr.shape[0], 3))
+    for i in prange(n):
+        for p in range(start[i], start[i + 1]):
+            j = nbr[p]
+            if j > i:
+                h = _find(hnbr, hstart[i], hstart[i + 1], j)
+                sign = 1.0
+            else:
+                h = _find(hnbr, hstart[j], hstart[j + 1], i)
+                sign = -1.0
+            if h >= 0:
+                out[p, 0] = sign * hist_h[h, 0]
+                out[p, 1] = sign * hist_h[h, 1]
+                out[p, 2] = sign * hist_h[h, 2]
+    return out
+
+
+@njit(**NJIT)
+def _half_rows(x, v, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar, f, maxov, i0, i1,
+               buf):
+    """Rows i0..i1-1 of the half list: first the entries in contact are collected without a
+    branch (a mispredicted branch per entry costs more than the test), then each force is
+    added to i and, with the opposite sign, to j. buf: scratch of at least the longest row."""
+    for i in range(i0, i1):
+        xi0 = x[i, 0]
+        xi1 = x[i, 1]
+        xi2 = x[i, 2]
+        ri = r[i]
+        c = 0
+        for p in range(hstart[i], hstart[i + 1]):
+            j = hnbr[p]
+            d0 = x[j, 0] - xi0
+            d1 = x[j, 1] - xi1
+            d2 = x[j, 2] - xi2
+            rs = ri + r[j]
+            buf[c] = p
+            c += (d0 * d0 + d1 * d1 + d2 * d2) < rs * rs
+        vi0 = v[i, 0]
+        vi1 = v[i, 1]
+        vi2 = v[i, 2]
+        f0 = 0.0
+        f1 = 0.0
+        f2 = 0.0
+        mo = maxov[i]
+        for k in range(c):
+            p = buf[k]
+            j = hnbr[p]
+            d0 = x[j, 0] - xi0
+            d1 = x[j, 1] - xi1
+            d2 = x[j, 2] - xi2
+            dist = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+            delta = ri + r[j] - dist
+            inv = 1.0 / dist
+            n0 = d0 * inv
+            n1 = d1 * inv
+            n2 = d2 * inv
+            vn = (v[j, 0] - vi0) * n0 + (v[j, 1] - vi1) * n1 + (v[j, 2] - vi2) * n2
+            if law == 0:
+                fn = kn * delta - damp[p] * vn
+            else:
+                sq = math.sqrt(reff[p] * delta)
+                fn = (4.0 / 3.0) * estar * sq * delta - damp[p] * math.sqrt(sq) * vn
+            a0 = fn * n0
+            a1 = fn * n1
+            a2 = fn * n2
+            f0 -= a0
+            f1 -= a1
+            f2 -= a2
+            f[j, 0] += a0
+            f[j, 1] += a1
+            f[j, 2] += a2
+            ov = delta * max(inv2r[i], inv2r[j])
+            mo = max(mo, ov)
+            maxov[j] = max(maxov[j], ov)
+        f[i, 0] += f0
+        f[i, 1] += f1
+        f[i, 2] += f2
+        maxov[i] = mo
+
+
+@njit(**NJIT_PARALLEL)
+def _pair_forces_half(x, v, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar, chunk, groups,
+                      cap, f, maxov):
+    """Normal contact forces from the half list (see above): f and maxov are overwritten.
+
+    chunk (L+1,): row boundaries of the L cell layers; groups (2, T+1): for the even (0) and
+    odd (1) phase, which of that phase's chunks each of T tasks takes (any grouping gives the
+    same result; it only balances the work). inv2r = 1 / (2 r) [1/m]; cap: the longest row."""
+    n = x.shape[0]
+    for i in prange(n):
+        f[i, 0] = 0.0
+        f[i, 1] = 0.0
+        f[i, 2] = 0.0
+        maxov[i] = 0.0
+    n_tasks = groups.shape[1] - 1
+    for phase in range(2):
+        for t in prange(n_tasks):
+            buf = np.empty(max(cap, 1), np.int64)
+            for k in range(groups[phase, t], groups[phase, t + 1]):
+                c = 2 * k + phase
+                _half_rows(x, v, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar, f, maxov,
+                           chunk[c], chunk[c + 1], buf)
+
+
+@njit(**NJIT)
+def _tangential(vc0, vc1, vc2, n0, n1, n2, s0, s1, s2, fn, kt, eta_t, mu, dt):
+    """Cundall-Strack spring (s0, s1, s2) [m]: returns the tangential force on i [N] and the
+    updated spring, (ft0, ft1, ft2, s0, s1, s2). Scalars in and out (no array views: they
+    cost more than the arithmetic)."""
     vcn = vc0 * n0 + vc1 * n1 + vc2 * n2
     vt0 = vc0 - vcn * n0
     vt1 = vc1 - vcn * n1
     vt2 = vc2 - vcn * n2
     # keep the spring in the current tangent plane, at its length
-    old = math.sqrt(xi[0] ** 2 + xi[1] ** 2 + xi[2] ** 2)
-    xin = xi[0] * n0 + xi[1] * n1 + xi[2] * n2
-    xi[0] -= xin * n0
-    xi[1] -= xin * n1
-    xi[2] -= xin * n2
-    new = math.sqrt(xi[0] ** 2 + xi[1] ** 2 + xi[2] ** 2)
+    old = math.sqrt(s0 * s0 + s1 * s1 + s2 * s2)
+    sn = s0 * n0 + s1 * n1 + s2 * n2
+    s0 -= sn * n0
+    s1 -= sn * n1
+    s2 -= sn * n2
+    new = math.sqrt(s0 * s0 + s1 * s1 + s2 * s2)
     if new > 0.0:
-        s = old / new
-        xi[0] *= s
-        xi[1] *= s
-        xi[2] *= s
-    xi[0] += vt0 * dt
-    xi[1] += vt1 * dt
-    xi[2] += vt2 * dt
-    ft0 = -kt * xi[0] - eta_t * vt0
-    ft1 = -kt * xi[1] - eta_t * vt1
-    ft2 = -kt * xi[2] - eta_t * vt2
+        q = old / new
+        s0 *= q
+        s1 *= q
+        s2 *= q
+    s0 += vt0 * dt
+    s1 += vt1 * dt
+    s2 += vt2 * dt
+    ft0 = -kt * s0 - eta_t * vt0
+    ft1 = -kt * s1 - eta_t * vt1
+    ft2 = -kt * s2 - eta_t * vt2
     ftm = math.sqrt(ft0 * ft0 + ft1 * ft1 + ft2 * ft2)
     lim = mu * abs(fn)
     if ftm > lim:
         if ftm > 0.0:
-            s = lim / ftm
-            ft0 *= s
-            ft1 *= s
-            ft2 *= s
+            q = lim / ftm
+            ft0 *= q
+            ft1 *= q
+            ft2 *= q
         # sliding: the spring holds the Coulomb force
-        xi[0] = -ft0 / kt
-        xi[1] = -ft1 / kt
-        xi[2] = -ft2 / kt
-    return ft0, ft1, ft2
+        s0 = -ft0 / kt
+        s1 = -ft1 / kt
+        s2 = -ft2 / kt
+    return ft0, ft1, ft2, s0, s1, s2
+
+
+@njit(**NJIT)
+def _half_rows_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar, kt_ratio,
+                        mu, dt, hist, f, tq, maxov, i0, i1, buf):
+    """Rows i0..i1-1 of the half list with Cundall-Strack friction (the pair terms of
+    _pair_forces_friction, computed once: j gets -F and the torque l_j (n x F_t), n from i to
+    j). Springs of entries out of contact are reset to zero. hist: (Mh, 3), i relative to j."""
+    for i in range(i0, i1):
+        xi0 = x[i, 0]
+        xi1 = x[i, 1]
+        xi2 = x[i, 2]
+        ri = r[i]
+        c = 0
+        for p in range(hstart[i], hstart[i + 1]):
+            j = hnbr[p]
+            d0 = x[j, 0] - xi0
+            d1 = x[j, 1] - xi1
+            d2 = x[j, 2] - xi2
+            rs = ri + r[j]
+            touch = (d0 * d0 + d1 * d1 + d2 * d2) < rs * rs
+            keep = 1.0 if touch else 0.0
+            hist[p, 0] *= keep
+            hist[p, 1] *= keep
+            hist[p, 2] *= keep
+            buf[c] = p
+            c += touch
+        f0 = 0.0
+        f1 = 0.0
+        f2 = 0.0
+        t0 = 0.0
+        t1 = 0.0
+        t2 = 0.0
+        mo = maxov[i]
+        for k in range(c):
+            p = buf[k]
+            j = hnbr[p]
+            d0 = x[j, 0] - xi0
+            d1 = x[j, 1] - xi1
+            d2 = x[j, 2] - xi2
+            dist = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+            delta = ri + r[j] - dist
+            inv = 1.0 / dist
+            n0 = d0 * inv
+            n1 = d1 * inv
+            n2 = d2 * inv
+            vn = (v[j, 0] - v[i, 0]) * n0 + (v[j, 1] - v[i, 1]) * n1 + (v[j, 2] - v[i, 2]) * n2
+            if law == 0:
+                fn = kn * delta - damp[p] * vn
+                s_n = kn
+                eta_t = 0.5 * damp[p]
+            else:
+                sq = math.sqrt(reff[p] * delta)
+                q4 = math.sqrt(sq)
+                fn = (4.0 / 3.0) * estar * sq * delta - damp[p] * q4 * vn
+                s_n = 2.0 * estar * sq
+                eta_t = 0.5 * damp[p] * q4
+            li = ri - 0.5 * delta
+            lj = r[j] - 0.5 * delta
+            a0 = li * w[i, 0] + lj * w[j, 0]
+            a1 = li * w[i, 1] + lj * w[j, 1]
+            a2 = li * w[i, 2] + lj * w[j, 2]
+            vc0 = v[i, 0] - v[j, 0] + (a1 * n2 - a2 * n1)
+            vc1 = v[i, 1] - v[j, 1] + (a2 * n0 - a0 * n2)
+            vc2 = v[i, 2] - v[j, 2] + (a0 * n1 - a1 * n0)
+            ft0, ft1, ft2, s0, s1, s2 = _tangential(vc0, vc1, vc2, n0, n1, n2, hist[p, 0],
+                                                    hist[p, 1], hist[p, 2], fn, kt_ratio * s_n,
+                                                    eta_t, mu, dt)
+            hist[p, 0] = s0
+            hist[p, 1] = s1
+            hist[p, 2] = s2
+            g0 = -fn * n0 + ft0
+            g1 = -fn * n1 + ft1
+            g2 = -fn * n2 + ft2
+            f0 += g0
+            f1 += g1
+            f2 += g2
+            f[j, 0] -= g0
+            f[j, 1] -= g1
+            f[j, 2] -= g2
+            c0 = n1 * ft2 - n2 * ft1
+            c1 = n2 * ft0 - n0 * ft2
+            c2 = n0 * ft1 - n1 * ft0
+            t0 += li * c0
+            t1 += li * c1
+            t2 += li * c2
+            tq[j, 0] += lj * c0
+            tq[j, 1] += lj * c1
+            tq[j, 2] += lj * c2
+            ov = delta * max(inv2r[i], inv2r[j])
+            mo = max(mo, ov)
+            maxov[j] = max(maxov[j], ov)
+        f[i, 0] += f0
+        f[i, 1] += f1
+        f[i, 2] += f2
+        tq[i, 0] += t0
+        tq[i, 1] += t1
+        tq[i, 2] += t2
+        maxov[i] = mo
+
+
+@njit(**NJIT_PARALLEL)
+def _pair_forces_half_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar,
+                               kt_ratio, mu, dt, chunk, groups, cap, hist, f, tq, maxov):
+    """Normal and Cundall-Strack forces and torques from the half list (chunks and groups as
+    in _pair_forces_half); f, tq and maxov are overwritten, hist (Mh, 3) updated."""
+    n = x.shape[0]
+    for i in prange(n):
+        for c in range(3):
+            f[i, c] = 0.0
+            tq[i, c] = 0.0
+        maxov[i] = 0.0
+    n_tasks = groups.shape[1] - 1
+    for phase in range(2):
+        for t in prange(n_tasks):
+            buf = np.empty(max(cap, 1), np.int64)
+            for k in range(groups[phase, t], groups[phase, t + 1]):
+                c = 2 * k + phase
+                _half_rows_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn,
+                                    estar, kt_ratio, mu, dt, hist, f, tq, maxov, chunk[c],
+                                    chunk[c + 1], buf)
 
 
 @njit(**NJIT_PARALLEL)
@@ -300,7 +622,12 @@ def _pair_forces_friction(x, v, w, r, m, start, nbr, law, kn, ce, estar, de, kt_
             s_n = _normal_stiffness(law, delta, r_eff, kn, estar)
             kt = kt_ratio * s_n
             eta_t = 0.5 * (ce if law == 0 else de) * math.sqrt(m_eff * s_n)
-            ft0, ft1, ft2 = _tangential(vc0, vc1, vc2, n0, n1, n2, hist[p], fn, kt, eta_t, mu, dt)
+            ft0, ft1, ft2, s0, s1, s2 = _tangential(vc0, vc1, vc2, n0, n1, n2, hist[p, 0],
+                                                    hist[p, 1], hist[p, 2], fn, kt, eta_t, mu,
+                                                    dt)
+            hist[p, 0] = s0
+            hist[p, 1] = s1
+            hist[p, 2] = s2
             f0 += -fn * n0 + ft0
             f1 += -fn * n1 + ft1
             f2 += -fn * n2 + ft2
@@ -353,20 +680,22 @@ def _capillary_forces(x, r, start, nbr, gamma, cos_theta, volume, rupture, f):
 
 # ---------------------------------------------------------------------------- walls
 @njit(**NJIT)
-def _wall_contact(xi, ri, planes, k, radii):
-    """(overlap, n0, n1, n2) of particle xi with wall k; n points from the particle into the wall.
+def _wall_contact(x0, x1, x2, ri, planes, k, radii):
+    """(overlap, n0, n1, n2) of a particle at (x0, x1, x2) with wall k; n points from the
+    particle into the wall. Scalars, not a row x[i]: passing an array view costs 4x the
+    kernel's time.
 
     Walls 0..P-1 are planes (point, inward normal), then cylinders (vertical, axis at x=y=0)."""
     npl = planes.shape[0]
     if k < npl:
-        gap = ((xi[0] - planes[k, 0]) * planes[k, 3] + (xi[1] - planes[k, 1]) * planes[k, 4]
-               + (xi[2] - planes[k, 2]) * planes[k, 5])
+        gap = ((x0 - planes[k, 0]) * planes[k, 3] + (x1 - planes[k, 1]) * planes[k, 4]
+               + (x2 - planes[k, 2]) * planes[k, 5])
         return ri - gap, -planes[k, 3], -planes[k, 4], -planes[k, 5]
     R = radii[k - npl]
-    rho = math.sqrt(xi[0] * xi[0] + xi[1] * xi[1])
+    rho = math.sqrt(x0 * x0 + x1 * x1)
     if rho == 0.0:
         return ri - R, 1.0, 0.0, 0.0
-    return ri - (R - rho), xi[0] / rho, xi[1] / rho, 0.0
+    return ri - (R - rho), x0 / rho, x1 / rho, 0.0
 
 
 @njit(**NJIT_PARALLEL)
@@ -378,7 +707,8 @@ def _wall_forces_frictionless(x, v, r, m, cand, planes, radii, law, kn, ce, esta
     for q in prange(cand.shape[0]):
         i = cand[q]
         for k in range(nw):
-            delta, n0, n1, n2 = _wall_contact(x[i], r[i], planes, k, radii)
+            delta, n0, n1, n2 = _wall_contact(x[i, 0], x[i, 1], x[i, 2], r[i], planes, k,
+                                            radii)
             if delta <= 0.0:
                 continue
             vn = -(v[i, 0] * n0 + v[i, 1] * n1 + v[i, 2] * n2)
@@ -400,7 +730,8 @@ def _wall_forces_friction(x, v, w, r, m, cand, planes, radii, law, kn, ce, estar
     for q in prange(cand.shape[0]):
         i = cand[q]
         for k in range(nw):
-            delta, n0, n1, n2 = _wall_contact(x[i], r[i], planes, k, radii)
+            delta, n0, n1, n2 = _wall_contact(x[i, 0], x[i, 1], x[i, 2], r[i], planes, k,
+                                            radii)
             if delta <= 0.0:
                 hist_w[i, k, 0] = 0.0
                 hist_w[i, k, 1] = 0.0
@@ -418,8 +749,12 @@ def _wall_forces_friction(x, v, w, r, m, cand, planes, radii, law, kn, ce, estar
             s_n = _normal_stiffness(law, delta, r[i], kn, estar)
             kt = kt_ratio * s_n
             eta_t = 0.5 * (ce if law == 0 else de) * math.sqrt(m[i] * s_n)
-            ft0, ft1, ft2 = _tangential(vc0, vc1, vc2, n0, n1, n2, hist_w[i, k], fn, kt, eta_t,
-                                        mu, dt)
+            ft0, ft1, ft2, s0, s1, s2 = _tangential(vc0, vc1, vc2, n0, n1, n2, hist_w[i, k, 0],
+                                                    hist_w[i, k, 1], hist_w[i, k, 2], fn, kt,
+                                                    eta_t, mu, dt)
+            hist_w[i, k, 0] = s0
+            hist_w[i, k, 1] = s1
+            hist_w[i, k, 2] = s2
             f[i, 0] += -fn * n0 + ft0
             f[i, 1] += -fn * n1 + ft1
             f[i, 2] += -fn * n2 + ft2
@@ -453,18 +788,62 @@ def _kick_rot(w, tq, inv_I, half_dt, active):
 
 
 @njit(**NJIT_PARALLEL)
-def _drift(x, v, dt, active, x_ref, disp2):
-    """x += dt v; disp2[i] = |x - x_ref|^2 (for the Verlet-skin rebuild criterion)."""
-    for i in prange(x.shape[0]):
+def _kick_drift(x, v, f, inv_m, g, drag, half_dt, dt, active, x_ref, disp2):
+    """The first half of a velocity-Verlet step in one pass over the particles:
+    v += half_dt (f / m + g - drag v / m), then x += dt v; disp2[i] = |x - x_ref|^2 [m2].
+    Returns max(disp2), the Verlet-skin criterion."""
+    n = x.shape[0]
+    for i in prange(n):
         if not active[i]:
             disp2[i] = 0.0
             continue
         s = 0.0
         for c in range(3):
+            v[i, c] += half_dt * ((f[i, c] - drag * v[i, c]) * inv_m[i] + g[c])
             x[i, c] += dt * v[i, c]
             d = x[i, c] - x_ref[i, c]
             s += d * d
         disp2[i] = s
+    return disp2.max() if n else 0.0
+
+
+@njit(**NJIT)
+def _scan(x, r, active, maxov, planes, radii, top):
+    """One pass for the engine's periodic check: (i_maxov, i_nonfinite, plane k and particle
+    of a breach, particle through a cylinder, number above the open top); -1 where none.
+    A centre beyond a wall by more than its radius went through it."""
+    n = x.shape[0]
+    i_mo = 0
+    i_nan = -1
+    k_pl = -1
+    i_pl = -1
+    i_cy = -1
+    n_top = 0
+    for i in range(n):
+        if maxov[i] > maxov[i_mo]:
+            i_mo = i
+        if not active[i]:
+            continue
+        x0 = x[i, 0]
+        x1 = x[i, 1]
+        x2 = x[i, 2]
+        if not (math.isfinite(x0) and math.isfinite(x1) and math.isfinite(x2)):
+            if i_nan < 0:
+                i_nan = i
+            continue
+        for k in range(planes.shape[0]):
+            gap = ((x0 - planes[k, 0]) * planes[k, 3] + (x1 - planes[k, 1]) * planes[k, 4]
+                   + (x2 - planes[k, 2]) * planes[k, 5])
+            if gap < -r[i] and i_pl < 0:
+                k_pl = k
+                i_pl = i
+        rho = math.sqrt(x0 * x0 + x1 * x1)
+        for k in range(radii.shape[0]):
+            if rho > radii[k] + r[i] and i_cy < 0:
+                i_cy = i
+        if x2 > top:
+            n_top += 1
+    return i_mo, i_nan, k_pl, i_pl, i_cy, n_top
 
 
 # ---------------------------------------------------------------------------- probes
@@ -518,7 +897,8 @@ def _elastic_energy(x, r, start, nbr, active, planes, radii, law, kn, estar):
                 else:
                     s += 0.5 * (8.0 / 15.0) * estar * math.sqrt(r[i] * r[j] / rs) * delta ** 2.5
         for k in range(nw):
-            delta, n0, n1, n2 = _wall_contact(x[i], r[i], planes, k, radii)
+            delta, n0, n1, n2 = _wall_contact(x[i, 0], x[i, 1], x[i, 2], r[i], planes, k,
+                                            radii)
             if delta > 0.0:
                 if law == 0:
                     s += 0.5 * kn * delta * delta

@@ -151,8 +151,9 @@ def test_momentum_is_conserved_in_a_free_cluster(rng, law, fric):
     assert np.allclose(L1, L0, rtol=0, atol=1e-12 * scale_L)
 
 
+@pytest.mark.parametrize("reorder", [True, False], ids=["half-list", "full-list"])
 @pytest.mark.parametrize("law", ["hooke", "hertz"])
-def test_cell_list_forces_equal_brute_force(rng, law):
+def test_cell_list_forces_equal_brute_force(rng, law, reorder):
     n = 300
     # a dense random packing: random positions in a box, then pushed apart a little
     x = rng.uniform(0, 6 * D, (n, 3))
@@ -160,11 +161,60 @@ def test_cell_list_forces_equal_brute_force(rng, law):
     m = RHO * 4 / 3 * math.pi * r**3
     v = rng.normal(0, 0.5, (n, 3))
     sc = scene(law=law, e=0.8, dtf=0.02)
-    sim = Simulation(sc, State.new(x, r, m, v=v))
+    sim = Simulation(sc, State.new(x, r, m, v=v), reorder=reorder)
+    assert sim.effects_plan()["kernels"][3] == ("_pair_forces_half" if reorder
+                                                 else "_pair_forces_frictionless")
+    assert reorder is False or len(sim.chunk) > 4  # several layers: both phases have work
     ref = naive_forces(x, v, r, m, sim.law, sim.kn, sim.ce, sim.estar, sim.de)
     assert np.abs(ref).max() > 0
     # sim.f[i] belongs to particle sim.perm[i] of the state as given (reordered by cell)
     np.testing.assert_allclose(sim.f, ref[sim.perm], rtol=1e-10, atol=1e-9 * np.abs(ref).max())
+
+
+@pytest.mark.parametrize("law", ["hooke", "hertz"])
+def test_half_list_friction_follows_the_full_list(rng, law):
+    """The half-list friction kernel (each pair once, springs on one side) against the
+    full-list one (each pair from both sides), over 300 steps of a polydisperse, spinning
+    packing on a floor: forces, torques and springs agree to rounding. The springs survive
+    several rebuilds (with reordering) on the half list's side."""
+    n = 300
+    g = np.stack(np.meshgrid(*[np.arange(7)] * 3, indexing="ij"), -1).reshape(-1, 3)[:n]
+    x = (g + 0.5) * D + rng.uniform(-0.02, 0.02, (n, 3)) * D
+    r = D / 2 * (1 - 0.15 * rng.uniform(0, 1, n))
+    m = RHO * 4 / 3 * math.pi * r**3
+    v = rng.normal(0, 0.5, (n, 3))
+    w = rng.normal(0, 100.0, (n, 3))
+    plane = {"type": "plane", "point_m": [0, 0, 0], "normal": [0, 0, 1]}
+    sc = scene(law=law, e=0.8, dtf=0.02, walls=[plane], g=(0, 0, -9.81),
+               friction={"mu_pp": 0.5, "mu_pw": 0.5})
+    sims = []
+    for reorder in (True, False):
+        st = State.new(x.copy(), r, m, v=v.copy())
+        st.w[:] = w
+        sims.append(Simulation(sc, st, reorder=reorder, skin=0.02 * D))  # frequent rebuilds
+    half, full = sims
+    assert half.effects_plan()["kernels"][3] == "_pair_forces_half_friction"
+    assert full.effects_plan()["kernels"][3] == "_pair_forces_friction"
+    for sim in sims:
+        sim.run(300)
+    assert half.n_rebuilds > 2
+    ih, iff = np.argsort(half.state.ids), np.argsort(full.state.ids)
+    scale = np.abs(full.f).max()
+    np.testing.assert_allclose(half.f[ih], full.f[iff], rtol=0, atol=1e-9 * scale)
+    np.testing.assert_allclose(half.tq[ih], full.tq[iff], rtol=0,
+                               atol=1e-9 * np.abs(full.tq).max())
+    np.testing.assert_allclose(half.state.w[ih], full.state.w[iff], rtol=1e-8, atol=1e-8)
+    # the springs, written out for the full list and matched by particle ids
+    hh, hf = half.history_full(), full.history_full()
+    assert np.abs(hf).max() > 0
+    def keyed(sim, hist):
+        rows = sim.state.ids[np.repeat(np.arange(n), np.diff(sim.start))]
+        return dict(zip(zip(rows, sim.state.ids[sim.nbr], strict=True), hist, strict=True))
+
+    key_h = keyed(half, hh)
+    for k, val in keyed(full, hf).items():
+        np.testing.assert_allclose(key_h.get(k, np.zeros(3)), val, rtol=0,
+                                   atol=1e-9 * np.abs(hf).max())
 
 
 def test_sphere_resting_on_a_plane_overlaps_mg_over_k():
@@ -279,6 +329,13 @@ def test_restart_from_a_checkpoint_continues_identically(tmp_path, rng, fric):
     a = Simulation(sc, State.new(x.copy(), np.full(50, D / 2), np.full(50, M)))
     a.run(3000)
     path = save_checkpoint(tmp_path / "c.npz", a)
+    # the restart builds its first list where the run built its last one: same memory order,
+    # same list (the half list's order of summation depends on both)
+    b0 = load_checkpoint(path, sc)
+    assert not np.array_equal(a.x_ref, a.state.x)
+    for name in ("x_ref", "start", "nbr") + (("hnbr", "chunk") if fric is None else ()):
+        np.testing.assert_array_equal(getattr(b0, name), getattr(a, name), err_msg=name)
+    np.testing.assert_array_equal(b0.state.ids, a.state.ids)
     a.run(3000)
     b = load_checkpoint(path, sc)
     b.run(3000)
@@ -316,16 +373,18 @@ def test_leaving_through_a_wall_is_an_error_and_the_open_top_counts():
         Simulation(sc2, st2, check_every=1, max_overlap=10).run(100)
 
 
-def test_results_do_not_depend_on_the_thread_count(rng):
+@pytest.mark.parametrize("fric", [None, {"mu_pp": 0.4, "mu_pw": 0.4}], ids=["half", "friction"])
+def test_results_do_not_depend_on_the_thread_count(rng, fric):
     import numba
 
-    x, v = _cluster(rng, 64)
+    x, v = _cluster(rng, 343)  # 7 layers of cells: the half list's two phases both run
     out = []
     for threads in (1, 2):
-        sc = scene(e=0.8, dtf=0.02, friction={"mu_pp": 0.4, "mu_pw": 0.4})
-        sim = Simulation(sc, State.new(x.copy(), np.full(64, D / 2), np.full(64, M), v=v.copy()),
-                         threads=threads)
+        sc = scene(e=0.8, dtf=0.02, friction=fric)
+        sim = Simulation(sc, State.new(x.copy(), np.full(343, D / 2), np.full(343, M),
+                                       v=v.copy()), threads=threads)
         sim.run(500)
+        assert sim.n_rebuilds > 1
         out.append(sim.state.x[np.argsort(sim.state.ids)].copy())
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
     np.testing.assert_array_equal(out[0], out[1])
@@ -336,7 +395,7 @@ def test_frictionless_scene_never_calls_tangential_or_capillary_code(monkeypatch
         raise AssertionError("undeclared effect ran")
 
     for name in ("_pair_forces_friction", "_wall_forces_friction", "_capillary_forces",
-                 "_kick_rot", "_binned_mean_az"):
+                 "_kick_rot", "_binned_mean_az", "_pair_forces_frictionless"):
         monkeypatch.setattr(K, name, boom)
     x, v = _cluster(rng, 20)
     plane = {"type": "plane", "point_m": [0, 0, -D], "normal": [0, 0, 1]}
@@ -344,5 +403,5 @@ def test_frictionless_scene_never_calls_tangential_or_capillary_code(monkeypatch
                                                                np.full(20, M), v=v))
     sim.run(200)
     plan = sim.effects_plan()["kernels"]
-    assert "_pair_forces_frictionless" in plan and not any("friction(" in k for k in plan)
+    assert "_pair_forces_half" in plan and "_pair_forces_friction" not in plan
     assert not hasattr(sim, "hist") and not hasattr(sim, "tq")

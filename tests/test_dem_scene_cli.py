@@ -94,7 +94,7 @@ def test_run_pour_then_impact_and_resume(tiny, tmp_path, capsys):
     summary = json.loads((out / "run.json").read_text())
     pour, impact = summary["stages"]
     assert pour["settled"] and pour["kind"] == "pour"
-    assert summary["plan"]["kernels"].count("_pair_forces_frictionless") == 1
+    assert summary["plan"]["kernels"].count("_pair_forces_half") == 1
     z = np.load(out / "stage_01_impact.npz")
     meta = json.loads(str(z["meta"]))
     assert meta["scene_hash"] == summary["scene_hash"] and meta["seed"] == 3
