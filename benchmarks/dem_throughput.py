@@ -8,10 +8,16 @@ a bed settled with soft springs pops when switched to stiff ones). The bed is ca
 
 Timed: the impact phase (a 1 g sphere at 40 m/s onto the bed centre), ``--steps`` steps
 after 200 warm-up steps, dt = 3e-7 s, for each case and 1 and 2 threads; particle-steps per
-second per case, and the ratio to the bare Hooke scene. Writes
+second per case, and the ratio to the bare Hooke scene.
+
+With the ``bench`` extra (PyPI ``lammps[mpi]``), the same scene, bed and projectile are written
+as a LAMMPS input by dem.lammps and run on 1 and 2 MPI ranks in the same benchmark (same warm-up
+and timed steps); the ratio ours/LAMMPS is printed for each case LAMMPS can run (no capillary
+cohesion in its GRANULAR package, and our probes are not written). ``--no-lammps`` skips it. Writes
 reports/benchmarks/dem_throughput.{json,csv,png}.
 
-    python benchmarks/dem_throughput.py [--steps 2000] [--count 32768]
+    pip install -e ".[bench]"
+    python benchmarks/dem_throughput.py [--steps 2000] [--count 32768] [--no-lammps]
 """
 
 from __future__ import annotations
@@ -19,21 +25,23 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import tempfile
 from pathlib import Path
 
 import numba
 import numpy as np
 
-from dem import __version__
-from dem.engine import Simulation, load_checkpoint
+from dem import __version__, lammps
+from dem.engine import Simulation, add_projectile, load_checkpoint, run_with_probes
 from dem.reproduce import load_preset, prepare_bed
 from dem.scene import ImpactStage, parse_scene
 
 ROOT = Path(__file__).resolve().parents[1]
 D = 0.01
 
-#: LAMMPS (22 Jul 2025, gran/hooke, same scene) on this kind of machine, from
-#: shared/DEM_NOTES.md: reference points, not our measurement.
+#: LAMMPS (22 Jul 2025, gran/hooke, same scene) on "this kind of machine", from
+#: shared/DEM_NOTES.md: reference points, not our measurement (the measured LAMMPS figures of
+#: this benchmark, where the extra is installed, are beside them in the output).
 LAMMPS_REFERENCE = {"hooke_1": (10.4e6, 13.7e6), "hooke_2": (15e6, 23e6),
                     "hertz_1": (4.5e6, 5.3e6), "hertz_2": (8.3e6, 8.8e6)}
 
@@ -64,8 +72,11 @@ def doc(count, law="hooke", kn=2e7, friction=False, cohesion=False, probes=False
 def make_bed(count: int, cache: Path, progress=True) -> Path:
     """The paper preset's bed preparation (dem.reproduce.prepare_bed) on this benchmark's scene."""
     _, rep, _ = load_preset("paper")
+    cached = (cache / f"bed_{count}" / "bed.npz").exists()
     path, info = prepare_bed(doc(count), rep, cache / f"bed_{count}", progress)
-    if info:
+    if cached:
+        print(f"bed of {count}: {path} (cached)")
+    elif info:
         print(f"bed of {count}: pour {info['pour']['wall_s']:.0f} s, relax and free run, "
               f"{info['wall_s']:.0f} s in all")
     return path
@@ -81,21 +92,28 @@ CASES = {
 }
 
 
-def time_case(bed: Path, count: int, name: str, threads: int, steps: int) -> dict:
+WARMUP = 200
+
+
+def impact_start(bed: Path, count: int, name: str, threads: int = 1):
+    """The case's scene on the bed with the projectile added: (scene, sim, position, surface)."""
     d = doc(count, **CASES[name])
     sc = parse_scene(d, json.dumps(d))
     base = parse_scene(doc(count), json.dumps(doc(count)))
-    z = np.load(bed)
-    sim0 = load_checkpoint(bed, base)
-    sim = Simulation(sc, sim0.state, dt=3e-7, threads=threads)
-    from dem.engine import add_projectile, run_with_probes
-
-    # the impact: a 1 g sphere at 40 m/s on the centre; 200 warm-up steps (compiles, and the
-    # projectile enters the bed), then the timed steps with the scene's probes, if any
+    sim = Simulation(sc, load_checkpoint(bed, base).state, dt=3e-7, threads=threads)
+    # the impact: a 1 g sphere at 40 m/s on the centre
     stage = ImpactStage(diameter_m=D, mass_kg=1e-3, position_m=(0.0, 0.0, "surface+0.05d"),
                         velocity_mps=(0.0, 0.0, -40.0), duration_s=1.0)
     pos, zs = add_projectile(sim, stage)
-    run_with_probes(sim, 200, pos[:2], zs)
+    return sc, sim, pos, zs
+
+
+def time_case(bed: Path, count: int, name: str, threads: int, steps: int) -> dict:
+    z = np.load(bed)
+    _, sim, pos, zs = impact_start(bed, count, name, threads)
+    # WARMUP steps (compiles, and the projectile enters the bed), then the timed steps with the
+    # scene's probes, if any
+    run_with_probes(sim, WARMUP, pos[:2], zs)
     n0 = sim.n_rebuilds
     info, _ = run_with_probes(sim, steps, pos[:2], zs)
     wall = info["wall_s"]
@@ -106,12 +124,26 @@ def time_case(bed: Path, count: int, name: str, threads: int, steps: int) -> dic
             "bed_particles": int(len(z["r"]))}
 
 
+def time_lammps(bed: Path, count: int, name: str, ranks: int, steps: int, work: Path) -> dict:
+    """The same case in LAMMPS (dem.lammps): same bed, projectile, dt, skin, warm-up, steps."""
+    sc, sim, _, _ = impact_start(bed, count, name)
+    s = sim.state
+    a = s.active
+    inp = lammps.write_lammps(sc, s.x[a], s.v[a], s.r[a], s.m[a], work / name, sim.dt, sim.skin,
+                              WARMUP, steps)
+    res = lammps.run_lammps(inp, ranks)
+    return {"case": name, "ranks": ranks, "particles": res["atoms"], "steps": res["steps"],
+            "wall_s": res["wall_s"], "particle_steps_per_s": res["particle_steps_per_s"],
+            "lammps": res["lammps_version"]}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--count", type=int, default=32768)
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--cases", default=",".join(CASES))
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "benchmarks")
+    ap.add_argument("--no-lammps", action="store_true", help="skip the LAMMPS runs")
     a = ap.parse_args(argv)
     bed = make_bed(a.count, ROOT / "benchmarks" / ".cache")
     rows = []
@@ -123,6 +155,26 @@ def main(argv=None):
                   f"particle-steps/s ({r['wall_s']:.2f} s, {r['rebuilds']} rebuilds, "
                   f"{r['entries_per_particle']:.1f} list entries per particle)")
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    lmp_rows = []
+    if not a.no_lammps and lammps.find_lmp():
+        with tempfile.TemporaryDirectory() as tmp:
+            for name in a.cases.split(","):
+                if "cohesion" in name or "probes" in name:
+                    continue  # no capillary bridge in LAMMPS' GRANULAR package; our probes
+                    # have no LAMMPS counterpart here (the hooke row is that scene without them)
+                for ranks in (1, 2):
+                    r = time_lammps(bed, a.count, name, ranks, a.steps, Path(tmp))
+                    lmp_rows.append(r)
+                    ours = next(o for o in rows if o["case"] == name and o["threads"] == ranks)
+                    ours["lammps_measured_per_s"] = r["particle_steps_per_s"]
+                    ours["ratio_to_lammps_measured"] = ours["particle_steps_per_s"] / \
+                        r["particle_steps_per_s"]
+                    print(f"LAMMPS {name:19s} {ranks} rank(s): "
+                          f"{r['particle_steps_per_s'] / 1e6:6.2f} M particle-steps/s "
+                          f"({r['wall_s']:.2f} s); ours/LAMMPS = "
+                          f"{ours['ratio_to_lammps_measured']:.2f}")
+    elif not a.no_lammps:
+        print("LAMMPS not run: no lmp executable (pip install -e '.[bench]')")
     bare = {r["threads"]: r["particle_steps_per_s"] for r in rows if r["case"] == "hooke"}
     for r in rows:
         r["relative_to_bare_hooke"] = r["particle_steps_per_s"] / bare.get(r["threads"], np.nan)
@@ -132,43 +184,51 @@ def main(argv=None):
             r["ratio_to_lammps_reference_mid"] = r["particle_steps_per_s"] / (0.5 * sum(ref))
     out = {"dem": __version__, "numba": numba.__version__, "python": platform.python_version(),
            "machine": platform.machine(), "cores": numba.config.NUMBA_NUM_THREADS,
-           "dt_s": 3e-7, "rows": rows,
-           "lammps_reference_note": "LAMMPS figures are from shared/DEM_NOTES.md (same scene, "
-           "this kind of machine), not rerun here"}
+           "dt_s": 3e-7, "warmup_steps": WARMUP, "rows": rows, "lammps_rows": lmp_rows,
+           "lammps_reference_note": "lammps_reference_per_s: from shared/DEM_NOTES.md (same "
+           "scene, 'this kind of machine'), not rerun; lammps_rows / lammps_measured_per_s: "
+           "run here, in this benchmark, on the same bed (dem.lammps)"}
     a.out.mkdir(parents=True, exist_ok=True)
     (a.out / "dem_throughput.json").write_text(json.dumps(out, indent=2, default=float) + "\n")
     import csv
 
     with open(a.out / "dem_throughput.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=[k for k in rows[0] if k != "lammps_reference_per_s"])
+        keys = list(dict.fromkeys(k for r in rows for k in r if k != "lammps_reference_per_s"))
+        w = csv.DictWriter(fh, fieldnames=keys)
         w.writeheader()
         for r in rows:
             w.writerow({k: v for k, v in r.items() if k != "lammps_reference_per_s"})
-    _plot(rows, a.out / "dem_throughput.png")
+    _plot(rows, lmp_rows, a.out / "dem_throughput.png")
     print(f"written: {a.out / 'dem_throughput.json'}")
 
 
-def _plot(rows, path):
+def _plot(rows, lmp_rows, path):
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     cases = list(dict.fromkeys(r["case"] for r in rows))
-    fig, ax = plt.subplots(figsize=(8, 4))
-    w = 0.38
-    for k, th in enumerate((1, 2)):
-        vals = [next((r["particle_steps_per_s"] / 1e6 for r in rows
-                      if r["case"] == c and r["threads"] == th), 0) for c in cases]
-        ax.bar(np.arange(len(cases)) + (k - 0.5) * w, vals, w, label=f"{th} thread(s)")
+    fig, ax = plt.subplots(figsize=(9, 4.2))
+    series = [("dem", 1), ("dem", 2)] + ([("LAMMPS", 1), ("LAMMPS", 2)] if lmp_rows else [])
+    w = 0.8 / len(series)
+    colors = {("dem", 1): "C0", ("dem", 2): "C1", ("LAMMPS", 1): "0.55", ("LAMMPS", 2): "0.3"}
+    for k, (code, n) in enumerate(series):
+        src, key = (rows, "threads") if code == "dem" else (lmp_rows, "ranks")
+        vals = [next((r["particle_steps_per_s"] / 1e6 for r in src
+                      if r["case"] == c and r[key] == n), np.nan) for c in cases]
+        lab = f"dem, {n} thread(s)" if code == "dem" else f"LAMMPS (measured here), {n} rank(s)"
+        ax.bar(np.arange(len(cases)) + (k - (len(series) - 1) / 2) * w, vals, w, label=lab,
+               color=colors[(code, n)])
     for key, (lo, hi) in LAMMPS_REFERENCE.items():
         case, th = key.rsplit("_", 1)
         if case in cases:
-            xk = cases.index(case) + (int(th) - 1.5) * w
+            xk = cases.index(case) + (int(th) - 1 - (len(series) - 1) / 2) * w
             ax.plot([xk - w / 2, xk + w / 2], [(lo + hi) / 2e6] * 2, "k--", lw=1)
     ax.set_xticks(range(len(cases)), cases, rotation=20, fontsize=8)
     ax.set_ylabel("M particle-steps / s")
-    ax.set_title("Impact phase, 32,768-sphere bed (dashed: LAMMPS reference, DEM_NOTES)")
+    ax.set_title("Impact phase, 32,768-sphere bed (dashed: LAMMPS figures quoted in DEM_NOTES)",
+                 fontsize=10)
     ax.legend()
     fig.tight_layout()
     fig.savefig(path, dpi=130)

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["atomic_savez", "atomic_json"]
+__all__ = ["atomic_savez", "atomic_json", "atomic_write_text"]
 
 
 def _atomic(path, suffix, write):
@@ -37,3 +37,11 @@ def atomic_json(path, doc) -> Path:
         with open(tmp, "w") as fh:
             json.dump(doc, fh, indent=2, default=float)
     return _atomic(path, ".json", write)
+
+
+def atomic_write_text(path, text: str) -> Path:
+    """A text file at ``path`` atomically."""
+    def write(tmp):
+        with open(tmp, "w") as fh:
+            fh.write(text)
+    return _atomic(path, Path(path).suffix or ".txt", write)
