@@ -1,19 +1,25 @@
 """What accuracy costs in time: error against wall time, measured (issue 7).
 
-Sections done so far (the DEM time step, bed size and stiffness sections of issue 7 are still
-to come):
+Sections:
 
 - k +/- dk: linear propagation against Monte Carlo with 1e2..1e6 draws: the error of the 68 %
   interval (its two ends, against a 4e6-draw reference) against the time it took;
 - alpha_peak picking: sampling rate 5..50 kS/s (decimation), low-pass on/off, sub-sample
   refinement on/off: rms error of alpha_peak on synthetic shots (known truth) against time;
 - DEM number of impacts (``--dem-run RUN_DIR``, a finished ``dem reproduce`` run): random
-  subsets of its impacts refitted, error of gamma1, gamma2, beta0 and k against all of them.
+  subsets of its impacts refitted, error of gamma1, gamma2, beta0 and k against all of them;
+- DEM time step (``--dem-dt-run RUN_DIR``): its impacts rerun at dt = t_c/10..t_c/200;
+- DEM bed size (``--dem-size-run PAPER_RUN``): the paper scene in cylinders of 8, 12, 16 d,
+  against the paper run (20 d);
+- DEM stiffness (``--dem-stiffness-run PAPER_RUN``): largest overlap 0.5 %, 1 %, 2 % (the
+  paper run), 5 % of d, against the stiffest.
 
 Each question gets a log-log plot and a two-line reading, in reports/accuracy_cost/
-(index.html, *.png, accuracy_cost.json).
+(index.html, *.png, accuracy_cost.json). The DEM sections take minutes to an hour; a section
+not asked for this time is kept from the previous accuracy_cost.json (its run folder is named).
 
-    python benchmarks/accuracy_cost.py [--fast] [--dem-run RUN_DIR]
+    python benchmarks/accuracy_cost.py [--fast] [--dem-run RUN] [--dem-dt-run RUN]
+        [--dem-size-run PAPER_RUN] [--dem-stiffness-run PAPER_RUN] [--n-impacts 6]
 """
 
 from __future__ import annotations
@@ -185,6 +191,192 @@ def dt_section(run_dir: Path, fractions=(10, 25, 50, 100, 200)) -> dict:
     return {"run_dir": str(run_dir), "contact_time_s": tc, "speed_mps": v, "rows": rows}
 
 
+QUANTITIES = ("gamma1", "gamma2", "beta0", "k")
+
+
+def _fit_setting(run_dir: Path, n_imp: int | None = None) -> dict:
+    """gamma1, gamma2, beta0 (fit values and 1-sigma errors) and k +/- dk (linear, lab
+    geometry) from the impacts at the fit speed stored in a run folder (the first n_imp)."""
+    from dem.fit import fit_attenuation, load_impacts
+
+    settings = json.loads((run_dir / "reproduce_settings.json").read_text()) \
+        if (run_dir / "reproduce_settings.json").exists() else None
+    z = np.load(run_dir / "bed.npz")
+    meta = json.loads(str(z["meta"]))
+    rep = settings or meta["reproduce"]
+    doc = json.loads(str(z["scene_toml"]))
+    d = doc["particles"]["diameter_m"]
+    v = rep["fit_speed_mps"]
+    imps = sorted((i for i in load_impacts(run_dir) if float(i["speed_mps"]) == v),
+                  key=lambda i: str(i.get("path", "")))
+    imps = imps[:n_imp] if n_imp else imps
+    law = fit_attenuation(imps, d, d, v, tuple(rep["fit_z_range"]), rep["fit_r_max"]).law
+    k = k_from_attenuation(law, method="linear")
+    out = {"n_impacts": len(imps), "impact_wall_s": float(sum(float(i["wall_s"]) for i in imps)),
+           "bed_wall_s": float(meta.get("bed", {}).get("wall_s", np.nan)),
+           "particles": int(len(z["r"])), "k": k.k, "k_err": k.k_err}
+    for q in ("gamma1", "gamma2", "beta0"):
+        out[q] = getattr(law, q)
+        out[f"{q}_err"] = law.stderr[q]
+    # a fit that ran away (e.g. a radial profile wider than the container) is not a number to
+    # compare: flagged, and shown as failed
+    out["fit_ok"] = bool(all(np.isfinite([out[q], out[f"{q}_err"]]).all()
+                             for q in ("gamma1", "gamma2", "beta0"))
+                         and 0 < out["beta0"] < 10 and 0 < out["gamma2"] < 5
+                         and 0 < out["gamma1"] < 10)
+    return out
+
+
+def _run_setting(run_dir: Path, doc: dict, rep: dict, n_imp: int, bed_from=None,
+                 bed_copy=None) -> dict:
+    """Bed (poured; carried over from ``bed_from``'s state to this scene's law; or ``bed_copy``
+    as it is), n_imp impacts at the fit speed, the fit. Resumable: what is on disk is reused."""
+    import shutil
+
+    from dem.engine import load_checkpoint
+    from dem.ensemble import plan_impacts, run_ensemble
+    from dem.reproduce import prepare_bed, relax_bed
+    from dem.scene import parse_scene
+
+    run_dir.mkdir(parents=True, exist_ok=True)
+    if not (run_dir / "bed.npz").exists():
+        if bed_copy is not None:
+            shutil.copy(bed_copy, run_dir / "bed.npz")
+        elif bed_from is None:
+            prepare_bed(doc, rep, run_dir, progress=False)
+        else:
+            z = np.load(bed_from)
+            src = json.loads(str(z["scene_toml"]))
+            state = load_checkpoint(bed_from, parse_scene(src, json.dumps(src))).state
+            relax_bed(state, doc, rep, run_dir, progress=False)
+    (run_dir / "reproduce_settings.json").write_text(json.dumps(rep, indent=2))
+    specs = plan_impacts(run_dir, [rep["fit_speed_mps"]], n_imp, rep["impact_radius_m"],
+                         doc["particles"]["seed"])
+    res = run_ensemble(run_dir / "bed.npz", json.dumps(doc), specs, rep["duration_s"],
+                       progress=False)
+    if res["failed"]:
+        raise RuntimeError(f"{run_dir}: impacts failed: {res['failed']}")
+    return _fit_setting(run_dir, n_imp)
+
+
+def _differences(rows, ref):
+    """Each quantity's difference from the reference setting, relative, with a 1-sigma error
+    bar from both fits' errors (the impacts of different settings are independent)."""
+    for r in rows:
+        for q in QUANTITIES:
+            if not r.get("fit_ok", True):
+                r[f"{q}_rel_diff"] = r[f"{q}_rel_diff_err"] = r[f"{q}_diff_sigmas"] = np.nan
+                continue
+            diff = r[q] - ref[q]
+            err = np.hypot(r[f"{q}_err"], ref[f"{q}_err"]) if r is not ref else r[f"{q}_err"]
+            r[f"{q}_rel_diff"] = abs(diff) / abs(ref[q])
+            r[f"{q}_rel_diff_err"] = float(err / abs(ref[q]))
+            r[f"{q}_diff_sigmas"] = float(abs(diff) / err) if r is not ref and err > 0 else 0.0
+
+
+def _reference(paper_run: Path, doc0: dict, rep: dict, n_imp: int) -> dict:
+    """The paper scene on the paper run's own bed, n_imp impacts run now (the same engine and
+    impact points as the other settings; shared by the size and stiffness sections)."""
+    return _run_setting(paper_run / "study_reference", doc0, rep, n_imp,
+                        bed_copy=paper_run / "bed.npz")
+
+
+def size_section(paper_run: Path, radii_d=(8, 12, 16), n_imp: int = 6) -> dict:
+    """Bed size: the paper scene in cylinders of radius 8, 12, 16 d (same bed thickness: the
+    count scales with R^2), each poured and relaxed as the paper preset does, n_imp impacts at
+    the fit speed; against the paper bed itself (R = 20 d), n_imp impacts run now."""
+    from dem.reproduce import load_preset
+
+    doc0, rep, _ = load_preset("paper")
+    d = doc0["particles"]["diameter_m"]
+    r0 = next(w["radius_m"] for w in doc0["walls"] if w["type"] == "cylinder")
+    ref = _reference(paper_run, doc0, rep, n_imp) | {"radius_d": r0 / d}
+    rows = []
+    for rd in radii_d:
+        doc = json.loads(json.dumps(doc0))
+        for w in doc["walls"]:
+            if w["type"] == "cylinder":
+                w["radius_m"] = rd * d
+        doc["particles"]["count"] = int(round(doc0["particles"]["count"] * (rd * d / r0) ** 2))
+        t0 = time.perf_counter()
+        row = _run_setting(paper_run / "size_study" / f"R_{rd}d", doc, rep, n_imp)
+        rows.append(row | {"radius_d": rd, "elapsed_s": time.perf_counter() - t0})
+    rows.append(ref)
+    _differences(rows, ref)
+    return {"paper_run": str(paper_run), "rows": rows, "reference": "radius 20 d (the paper bed)"}
+
+
+def stiffness_section(paper_run: Path, overlaps=(0.005, 0.01, 0.05), n_imp: int = 6) -> dict:
+    """Stiffness: k_n set so that the largest overlap at the fit speed, V sqrt(m*/k_n) for a
+    sphere onto one at rest, is 0.5 %, 1 %, 2 % (the paper run) or 5 % of d; dt = t_c / 52 at
+    each (as the paper preset); the paper bed carried over to each law (relaxed with it, then
+    run free); against the stiffest."""
+    from dem.reproduce import load_preset
+
+    doc0, rep, _ = load_preset("paper")
+    d = doc0["particles"]["diameter_m"]
+    m_eff = doc0["particles"]["mass_kg"] / 2.0
+    v = rep["fit_speed_mps"]
+    kn0 = doc0["contact"]["stiffness_Npm"]
+    rows = []
+    for ov in sorted(set(overlaps) | {v * np.sqrt(m_eff / kn0) / d}):
+        kn = m_eff * (v / (ov * d)) ** 2
+        if abs(kn / kn0 - 1) < 1e-6:
+            rows.append(_reference(paper_run, doc0, rep, n_imp) | {
+                "overlap": ov, "stiffness_Npm": kn0, "dt_s": doc0["time"]["dt_s"]})
+            continue
+        doc = json.loads(json.dumps(doc0))
+        doc["contact"]["stiffness_Npm"] = float(kn)
+        doc["time"] = {"dt_s": doc0["time"]["dt_s"] * float(np.sqrt(kn0 / kn))}
+        t0 = time.perf_counter()
+        row = _run_setting(paper_run / "stiffness_study" / f"overlap_{ov:g}", doc, rep, n_imp,
+                           bed_from=paper_run / "bed.npz")
+        rows.append(row | {"overlap": ov, "stiffness_Npm": float(kn), "dt_s": doc["time"]["dt_s"],
+                           "elapsed_s": time.perf_counter() - t0})
+    ref = rows[0]
+    _differences(rows, ref)
+    return {"paper_run": str(paper_run), "rows": rows,
+            "reference": f"largest overlap {ref['overlap']:.1%} of d"}
+
+
+def _dem_setting_plot(sec, key, label, fmt, out, name, title):
+    rows = [r for r in sec["rows"]]
+    ref_i = next(i for i, r in enumerate(rows) if r[f"{QUANTITIES[0]}_diff_sigmas"] == 0.0
+                 and r["gamma1_rel_diff"] == 0.0)
+    fig, ax = plt.subplots(figsize=(6, 4.2))
+    for r in rows:
+        if not r.get("fit_ok", True):
+            ax.axvline(r["impact_wall_s"] / r["n_impacts"], color="r", ls="--", lw=1)
+            ax.annotate(f"{fmt(r[key])}: fit failed", (r["impact_wall_s"] / r["n_impacts"], 0.3),
+                        fontsize=7, color="r", rotation=90, va="center")
+    for k, q in enumerate(QUANTITIES):
+        sel = [r for i, r in enumerate(rows) if i != ref_i and r.get("fit_ok", True)]
+        t = [(r["impact_wall_s"] / r["n_impacts"]) * (1 + 0.03 * (k - 1.5)) for r in sel]
+        y = np.maximum([r[f"{q}_rel_diff"] for r in sel], 1e-3)
+        e = [r[f"{q}_rel_diff_err"] for r in sel]
+        ax.errorbar(t, y, yerr=[np.minimum(e, y - 1e-3 * 0.999), e], fmt="o-", capsize=3,
+                    label=q)
+    for r in rows:
+        if r is not rows[ref_i] and r.get("fit_ok", True):
+            ax.annotate(fmt(r[key]), (r["impact_wall_s"] / r["n_impacts"], r["k_rel_diff"] + 1e-3),
+                        fontsize=7)
+    ref = rows[ref_i]
+    ax.axvline(ref["impact_wall_s"] / ref["n_impacts"], color="0.6", ls=":")
+    ax.annotate(f"reference: {fmt(ref[key])}", (ref["impact_wall_s"] / ref["n_impacts"], 1.2e-3),
+                fontsize=7, rotation=90, va="bottom")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("wall time of one impact, one core [s]")
+    ax.set_ylabel(f"|relative difference| from the reference {label} [-]")
+    ax.set_title(title, fontsize=9)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, which="both")
+    fig.tight_layout()
+    fig.savefig(out / name, dpi=130)
+    plt.close(fig)
+    return out / name
+
+
 def _plots(res, out: Path):
     figs = {}
     k = res["k"]["rows"]
@@ -263,7 +455,45 @@ def _plots(res, out: Path):
         fig.savefig(out / "dem_dt.png", dpi=130)
         plt.close(fig)
         figs["dt"] = out / "dem_dt.png"
+    if res.get("size"):
+        figs["size"] = _dem_setting_plot(
+            res["size"], "radius_d", "(R = 20 d)", lambda v: f"R={v:g}d", out, "dem_size.png",
+            "Bed size: error bars 1 sigma (both fits)")
+    if res.get("stiffness"):
+        figs["stiffness"] = _dem_setting_plot(
+            res["stiffness"], "overlap", "(stiffest)", lambda v: f"{v:.1%}", out,
+            "dem_stiffness.png", "Stiffness (largest overlap / d): error bars 1 sigma")
     return figs
+
+
+def _setting_table(sec, key) -> str:
+    head = "".join(f"<th>{q}</th>" for q in QUANTITIES)
+    body = ""
+    for r in sec["rows"]:
+        cells = "".join(f"<td>{r[q]:.3g} &plusmn; {r[f'{q}_err']:.2g}</td>" for q in QUANTITIES)
+        cells += "<td>yes</td>" if r.get("fit_ok", True) else "<td><b>failed</b></td>"
+        body += (f"<tr><td>{r[key]:g}</td><td>{r['particles']}</td><td>{r['n_impacts']}</td>"
+                 f"{cells}<td>{r['impact_wall_s'] / r['n_impacts']:.0f}</td></tr>")
+    return (f"<table border=1 cellpadding=3><tr><th>{key}</th><th>particles</th><th>impacts</th>"
+            f"{head}<th>fit</th><th>s per impact (1 core)</th></tr>{body}</table>")
+
+
+def _setting_reading(sec, key, fmt) -> str:
+    rows = [r for r in sec["rows"] if not r.get("fit_ok", True) or r["gamma1_rel_diff"] > 0
+            or r["gamma1_diff_sigmas"] > 0]
+    parts = []
+    for r in rows:
+        if not r.get("fit_ok", True):
+            parts.append(f"{fmt(r[key])}: the fit fails (gamma2 {r['gamma2']:.3g}, beta0 "
+                         f"{r['beta0']:.3g}): the radial profile is cut by the wall")
+            continue
+        qs = ", ".join(f"{q} {r[f'{q}_rel_diff']:.0%} ({r[f'{q}_diff_sigmas']:.1f} sigma)"
+                       for q in QUANTITIES)
+        parts.append(f"{fmt(r[key])}: {qs}; one impact {r['impact_wall_s'] / r['n_impacts']:.0f} "
+                     f"s, bed {r['bed_wall_s']:.0f} s")
+    return (f"Against {sec['reference']}: " + "; ".join(parts) + ". A difference under ~2 sigma "
+            "is within the scatter of the impacts: more impacts, not another setting, would "
+            "resolve it.")
 
 
 def _reading(res) -> dict:
@@ -277,6 +507,27 @@ def _reading(res) -> dict:
     raw5 = next(r for r in p if r["sampling_rate_hz"] == 5e3 and not r["refine"]
                 and r["lowpass_hz"] is None)
     out = {}
+    if res.get("size"):
+        rows = res["size"]["rows"]
+        bad = [r for r in rows if not r.get("fit_ok", True) or r["k_rel_diff"] > 0.5
+               or r["gamma2_diff_sigmas"] > 3]
+        out["size"] = _setting_reading(res["size"], "radius_d", lambda v: f"R = {v:g} d") + (
+            " The radial profile's width at the deepest fitted depths (beta ~ 0.33 x 20^1.36 = "
+            "20 d at z~ = 20 in the paper's law) reaches the wall in narrower beds: "
+            + ", ".join(f"R = {r['radius_d']:g} d" for r in bad)
+            + " give a distorted gamma2, beta0 and k. Keep R >= 20 d; no wider bed was run, so "
+              "R = 20 d itself is not shown converged." if bad else "")
+    if res.get("stiffness"):
+        rows = res["stiffness"]["rows"]
+        worst_k = max(rows, key=lambda r: r["k_rel_diff"])
+        soft = max(rows, key=lambda r: r["overlap"])
+        out["stiffness"] = _setting_reading(res["stiffness"], "overlap",
+                                            lambda v: f"overlap {v:.1%}") + (
+            f" k moves by at most {worst_k['k_rel_diff']:.0%} ({worst_k['k_diff_sigmas']:.1f} "
+            f"sigma), while one impact at {soft['overlap']:.0%} overlap costs "
+            f"{rows[0]['impact_wall_s'] / soft['impact_wall_s']:.1f}x less than at "
+            f"{rows[0]['overlap']:.1%}. Bed times: relaxation of the paper bed carried over to "
+            "each law (the paper run's row: its full preparation).")
     if res.get("dt"):
         rows = res["dt"]["rows"]
         parts = [f"t_c/{round(1 / r['dt_over_tc'])}: k {r['k_rel_error']:.1%}, gamma1 "
@@ -323,13 +574,29 @@ def main(argv=None):
                     help="a finished `dem reproduce` run folder: refit subsets of its impacts")
     ap.add_argument("--dem-dt-run", type=Path, default=None,
                     help="a finished `dem reproduce` run folder: rerun its impacts at dt = t_c/10..t_c/200")
+    ap.add_argument("--dem-size-run", type=Path, default=None,
+                    help="a finished `dem reproduce --preset paper` run: beds of R = 8, 12, 16 d against it")
+    ap.add_argument("--dem-stiffness-run", type=Path, default=None,
+                    help="a finished `dem reproduce --preset paper` run: overlaps 0.5 %%..5 %% of d")
+    ap.add_argument("--n-impacts", type=int, default=6,
+                    help="impacts per setting in the size and stiffness sections")
     a = ap.parse_args(argv)
     a.out.mkdir(parents=True, exist_ok=True)
+    old_path = a.out / "accuracy_cost.json"
+    old = json.loads(old_path.read_text()) if old_path.exists() else {}
     res = {"k": k_section(a.fast), "pick": pick_section(a.fast), "fast": a.fast}
     if a.dem_run is not None:
         res["impacts"] = impacts_section(a.dem_run, 4 if a.fast else 8)
     if a.dem_dt_run is not None:
         res["dt"] = dt_section(a.dem_dt_run)
+    if a.dem_size_run is not None:
+        res["size"] = size_section(a.dem_size_run, n_imp=a.n_impacts)
+    if a.dem_stiffness_run is not None:
+        res["stiffness"] = stiffness_section(a.dem_stiffness_run, n_imp=a.n_impacts)
+    kept = [k for k in ("impacts", "dt", "size", "stiffness") if k not in res and old.get(k)]
+    for k in kept:  # long DEM sections from the previous run of this script
+        res[k] = old[k]
+    res["kept_from_previous_run"] = kept
     res["reading"] = _reading(res)
     figs = _plots(res, a.out)
     (a.out / "accuracy_cost.json").write_text(json.dumps(res, indent=2, default=float) + "\n")
@@ -339,6 +606,15 @@ def main(argv=None):
         imp_html += (f"<h2>DEM: time step</h2><img src='data:image/png;base64,{img['dt']}'>"
                      f"<p>{res['reading']['dt']}</p><p>Run folder {res['dt']['run_dir']}: the "
                      "impacts at the fit speed rerun from its bed at each dt, same impact points.</p>")
+    for key, col, title in (("size", "radius_d", "DEM: bed size"),
+                            ("stiffness", "overlap", "DEM: stiffness")):
+        if key in img:
+            sec = res[key]
+            imp_html += (f"<h2>{title}</h2><img src='data:image/png;base64,{img[key]}'>"
+                         f"<p>{res['reading'][key]}</p>{_setting_table(sec, col)}"
+                         f"<p>Run folders under {sec['paper_run']}; each setting's impacts at the "
+                         "fit speed at the same seeded impact points; differences relative to "
+                         "the reference value, error bars from both fits' 1-sigma errors.</p>")
     if "impacts" in img:
         im = res["impacts"]
         imp_html += (f"<h2>DEM: number of impacts</h2><img src='data:image/png;base64,{img['impacts']}'>"
@@ -356,8 +632,8 @@ time</title><style>body{{font-family:sans-serif;max-width:900px;margin:2em auto}
 noise {res['pick']['noise_mps2'] * 1e3:g} mm/s2; decimation from 50 kS/s with a zero-phase
 anti-alias low-pass at 0.4 fs (not timed); the time is that of the reduction of each record.</p>
 {imp_html}
-<p>Still to come (issue 7): DEM bed size and stiffness against the fitted exponents and k, and
-the time step on the paper-size bed.</p></body></html>"""
+<p>Sections kept from the previous run of this script: {", ".join(kept) or "none"}.</p>
+</body></html>"""
     (a.out / "index.html").write_text(html)
     for k, v in res["reading"].items():
         print(f"{k}: {v}")

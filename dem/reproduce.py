@@ -81,9 +81,21 @@ def prepare_bed(doc: dict, rep: dict, out_dir, progress: bool = True) -> tuple[P
                                    max_time_s=rep["pour_max_time_s"],
                                    min_time_s=rep["pour_min_time_s"],
                                    relax_damping_kgps=rep["pour_drag_kgps"]), progress)
+    return relax_bed(sim.state, doc, rep, out, progress, t0, {"pour": pour})
+
+
+def relax_bed(state, doc: dict, rep: dict, out_dir, progress: bool = True,
+              t0: float | None = None, info: dict | None = None) -> tuple[Path, dict]:
+    """Relax a bed with the scene's own (stiff) law and viscous drag, then run it free
+    (DEM_NOTES: a bed settled with another stiffness "pops" otherwise); checkpoint
+    ``bed.npz`` in ``out_dir`` for the full scene (with probes), which the impacts load.
+    Also used to carry a bed over to another stiffness."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter() if t0 is None else t0
     stiff = {k: v for k, v in doc.items() if k != "probes"}
     sc = parse_scene(stiff, json.dumps(stiff))
-    sim2 = Simulation(sc, sim.state)
+    sim2 = Simulation(sc, state)
     relax = run_pour(sim2, PourStage(ke_threshold_J=1e-30, max_time_s=rep["relax_time_s"],
                                      min_time_s=rep["relax_time_s"],
                                      relax_damping_kgps=rep["relax_drag_kgps"]), progress)
@@ -91,14 +103,14 @@ def prepare_bed(doc: dict, rep: dict, out_dir, progress: bool = True) -> tuple[P
                                     min_time_s=rep["free_time_s"]), progress)
     e = sim2.energies()
     bed = sim2.state
-    info = {"pour": pour, "relax": relax, "free": free, "wall_s": time.perf_counter() - t0,
+    info = {**(info or {}), "relax": relax, "free": free, "wall_s": time.perf_counter() - t0,
             "kinetic_J": e["kinetic_J"], "n": int(bed.n),
             "top_z_m": float((bed.x[:, 2] + bed.r).max())}
-    # the bed's checkpoint belongs to the full scene (with probes), which the impacts load
     full = parse_scene(doc, json.dumps(doc))
     sim_full = Simulation(full, bed, dt=sim2.dt)
+    path = out / "bed.npz"
     save_checkpoint(path, sim_full, {"note": "settled bed", "bed": info, "reproduce": rep})
-    info_path.write_text(json.dumps(info, indent=2, default=float))
+    (out / "bed.json").write_text(json.dumps(info, indent=2, default=float))
     return path, info
 
 
