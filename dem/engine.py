@@ -340,7 +340,7 @@ class Simulation:
         if self.n_walls:
             plan.append("_wall_forces_friction" if self.friction else "_wall_forces_frictionless")
         if self.cohesion:
-            plan.append("_capillary_forces")
+            plan.append("_capillary_forces_half" if self.half else "_capillary_forces")
         if self.friction:
             plan.append("_kick_rot")
         return {"kernels": plan, "law": self.scene.contact.law, "reach_m": self.reach,
@@ -516,9 +516,15 @@ class Simulation:
                                             self.de, self.f, self.maxov)
         if self.cohesion:
             c = self.scene.cohesion
-            K._capillary_forces(s.x, s.r, self.start, self.nbr, c.surface_tension_Npm,
-                                math.cos(c.contact_angle_rad), c.bridge_volume_m3,
-                                c.rupture_distance_m, self.f)
+            if self.half:
+                K._capillary_forces_half(s.x, s.r, self.hstart, self.hnbr, c.surface_tension_Npm,
+                                         math.cos(c.contact_angle_rad), c.bridge_volume_m3,
+                                         c.rupture_distance_m, self.chunk, self._half_groups(),
+                                         self.hcap, self.f)
+            else:
+                K._capillary_forces(s.x, s.r, self.start, self.nbr, c.surface_tension_Npm,
+                                    math.cos(c.contact_angle_rad), c.bridge_volume_m3,
+                                    c.rupture_distance_m, self.f)
 
     # -- the loop ------------------------------------------------------------------------
     def run(self, n_steps: int, callback=None, callback_every: int = 0, bar=None):

@@ -678,6 +678,67 @@ def _capillary_forces(x, r, start, nbr, gamma, cos_theta, volume, rupture, f):
         f[i, 2] += f2
 
 
+@njit(**NJIT)
+def _half_rows_capillary(x, r, hstart, hnbr, gamma, cos_theta, volume, rupture, f, i0, i1, buf):
+    """Rows i0..i1-1 of the half list: liquid-bridge forces (as _capillary_forces), each pair
+    once; the bridged entries are collected without a branch first."""
+    for i in range(i0, i1):
+        xi0 = x[i, 0]
+        xi1 = x[i, 1]
+        xi2 = x[i, 2]
+        ri = r[i]
+        c = 0
+        for p in range(hstart[i], hstart[i + 1]):
+            j = hnbr[p]
+            d0 = x[j, 0] - xi0
+            d1 = x[j, 1] - xi1
+            d2 = x[j, 2] - xi2
+            reach = ri + r[j] + rupture
+            buf[c] = j
+            c += (d0 * d0 + d1 * d1 + d2 * d2) < reach * reach
+        f0 = 0.0
+        f1 = 0.0
+        f2 = 0.0
+        for k in range(c):
+            j = buf[k]
+            d0 = x[j, 0] - xi0
+            d1 = x[j, 1] - xi1
+            d2 = x[j, 2] - xi2
+            dist = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+            rs = ri + r[j]
+            R = 2.0 * ri * r[j] / rs
+            S = max(dist - rs, 0.0) * math.sqrt(R / volume)
+            fc = 2.0 * math.pi * R * gamma * cos_theta / (1.0 + 2.1 * S + 10.0 * S * S)
+            g = fc / dist
+            a0 = g * d0
+            a1 = g * d1
+            a2 = g * d2
+            f0 += a0
+            f1 += a1
+            f2 += a2
+            f[j, 0] -= a0
+            f[j, 1] -= a1
+            f[j, 2] -= a2
+        f[i, 0] += f0
+        f[i, 1] += f1
+        f[i, 2] += f2
+
+
+@njit(**NJIT_PARALLEL)
+def _capillary_forces_half(x, r, hstart, hnbr, gamma, cos_theta, volume, rupture, chunk, groups,
+                           cap, f):
+    """Add liquid-bridge attraction from the half list (chunks and groups as in
+    _pair_forces_half)."""
+    n_tasks = groups.shape[1] - 1
+    for phase in range(2):
+        for t in prange(n_tasks):
+            buf = np.empty(max(cap, 1), np.int64)
+            for k in range(groups[phase, t], groups[phase, t + 1]):
+                c = 2 * k + phase
+                _half_rows_capillary(x, r, hstart, hnbr, gamma, cos_theta, volume, rupture, f,
+                                     chunk[c], chunk[c + 1], buf)
+
+
 # ---------------------------------------------------------------------------- walls
 @njit(**NJIT)
 def _wall_contact(x0, x1, x2, ri, planes, k, radii):

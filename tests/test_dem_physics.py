@@ -304,12 +304,15 @@ def test_capillary_force_over_separation_and_rupture(angle):
         2 * math.pi * D / 2 * 0.072)
 
 
-def test_capillary_forces_match_brute_force(rng):
+@pytest.mark.parametrize("reorder", [True, False], ids=["half-list", "full-list"])
+def test_capillary_forces_match_brute_force(rng, reorder):
     n = 150
     x = rng.uniform(0, 5 * D, (n, 3))
     coh = {"surface_tension_Npm": 0.072, "contact_angle_deg": 10.0, "bridge_volume_m3": 2e-9}
     sc = scene(cohesion=coh, dtf=0.02, e=0.9)
-    sim = Simulation(sc, State.new(x, np.full(n, D / 2), np.full(n, M)))
+    sim = Simulation(sc, State.new(x, np.full(n, D / 2), np.full(n, M)), reorder=reorder)
+    assert sim.effects_plan()["kernels"][-1] == ("_capillary_forces_half" if reorder
+                                                  else "_capillary_forces")
     c = sc.cohesion
     ref = naive_forces(x, np.zeros((n, 3)), np.full(n, D / 2), np.full(n, M), 0, 2e7,
                        damping_factor_hooke(0.9),
@@ -395,7 +398,8 @@ def test_frictionless_scene_never_calls_tangential_or_capillary_code(monkeypatch
         raise AssertionError("undeclared effect ran")
 
     for name in ("_pair_forces_friction", "_wall_forces_friction", "_capillary_forces",
-                 "_kick_rot", "_binned_mean_az", "_pair_forces_frictionless"):
+                 "_kick_rot", "_binned_mean_az", "_pair_forces_frictionless",
+                 "_pair_forces_half_friction", "_capillary_forces_half"):
         monkeypatch.setattr(K, name, boom)
     x, v = _cluster(rng, 20)
     plane = {"type": "plane", "point_m": [0, 0, -D], "normal": [0, 0, 1]}
