@@ -12,7 +12,8 @@ Sections:
 - DEM bed size (``--dem-size-run PAPER_RUN``): the paper scene in cylinders of 8, 12, 16 d,
   against the paper run (20 d);
 - DEM stiffness (``--dem-stiffness-run PAPER_RUN``): largest overlap 0.5 %, 1 %, 2 % (the
-  paper run), 5 % of d, against the stiffest.
+  paper run), 5 % of d, against the stiffest;
+- DEM bed realisation (``--dem-bed-runs RUN RUN``): the same preset on two beds.
 
 Each question gets a log-log plot and a two-line reading, in reports/accuracy_cost/
 (index.html, *.png, accuracy_cost.json). The DEM sections take minutes to an hour; a section
@@ -339,6 +340,26 @@ def stiffness_section(paper_run: Path, overlaps=(0.005, 0.01, 0.05), n_imp: int 
             "reference": f"largest overlap {ref['overlap']:.1%} of d"}
 
 
+def beds_section(runs) -> dict:
+    """Bed realisation: finished ``dem reproduce --preset paper`` runs of the same preset whose
+    beds differ only by the rounding of their pours (another engine version): the fitted numbers
+    of each, all impacts at the fit speed, with their 1-sigma errors."""
+    rows = []
+    for run in runs:
+        run = Path(run)
+        r = _fit_setting(run)
+        summ = json.loads((run / "reproduce.json").read_text()) \
+            if (run / "reproduce.json").exists() else {}
+        rows.append(r | {"run_dir": str(run), "dem": summ.get("dem", "?"),
+                         "reproduce_wall_s": summ.get("wall_s", np.nan)})
+    out = {"rows": rows}
+    if len(rows) >= 2:
+        a, b = rows[0], rows[1]
+        out["sigmas"] = {q: float(abs(a[q] - b[q]) / np.hypot(a[f"{q}_err"], b[f"{q}_err"]))
+                         for q in QUANTITIES}
+    return out
+
+
 def _dem_setting_plot(sec, key, label, fmt, out, name, title):
     rows = [r for r in sec["rows"]]
     ref_i = next(i for i, r in enumerate(rows) if r[f"{QUANTITIES[0]}_diff_sigmas"] == 0.0
@@ -507,6 +528,13 @@ def _reading(res) -> dict:
     raw5 = next(r for r in p if r["sampling_rate_hz"] == 5e3 and not r["refine"]
                 and r["lowpass_hz"] is None)
     out = {}
+    if res.get("beds") and res["beds"].get("sigmas"):
+        b = res["beds"]
+        parts = [f"{q} " + " / ".join(f"{r[q]:.3g} +/- {r[f'{q}_err']:.2g}" for r in b["rows"])
+                 + f" ({b['sigmas'][q]:.1f} sigma apart)" for q in QUANTITIES]
+        out["beds"] = ("Two beds of the same preset, all impacts of each: " + "; ".join(parts)
+                       + ". Where two beds differ by more than ~2 sigma, one bed's fit error "
+                       "understates the uncertainty: average over beds, not only over impacts.")
     if res.get("size"):
         rows = res["size"]["rows"]
         bad = [r for r in rows if not r.get("fit_ok", True) or r["k_rel_diff"] > 0.5
@@ -578,6 +606,8 @@ def main(argv=None):
                     help="a finished `dem reproduce --preset paper` run: beds of R = 8, 12, 16 d against it")
     ap.add_argument("--dem-stiffness-run", type=Path, default=None,
                     help="a finished `dem reproduce --preset paper` run: overlaps 0.5 %%..5 %% of d")
+    ap.add_argument("--dem-bed-runs", type=Path, nargs="+", default=None,
+                    help="finished runs of one preset on different beds: bed-to-bed scatter")
     ap.add_argument("--n-impacts", type=int, default=6,
                     help="impacts per setting in the size and stiffness sections")
     a = ap.parse_args(argv)
@@ -593,7 +623,10 @@ def main(argv=None):
         res["size"] = size_section(a.dem_size_run, n_imp=a.n_impacts)
     if a.dem_stiffness_run is not None:
         res["stiffness"] = stiffness_section(a.dem_stiffness_run, n_imp=a.n_impacts)
-    kept = [k for k in ("impacts", "dt", "size", "stiffness") if k not in res and old.get(k)]
+    if a.dem_bed_runs:
+        res["beds"] = beds_section(a.dem_bed_runs)
+    kept = [k for k in ("impacts", "dt", "size", "stiffness", "beds") if k not in res
+            and old.get(k)]
     for k in kept:  # long DEM sections from the previous run of this script
         res[k] = old[k]
     res["kept_from_previous_run"] = kept
@@ -615,6 +648,15 @@ def main(argv=None):
                          f"<p>Run folders under {sec['paper_run']}; each setting's impacts at the "
                          "fit speed at the same seeded impact points; differences relative to "
                          "the reference value, error bars from both fits' 1-sigma errors.</p>")
+    if res.get("beds") and res["reading"].get("beds"):
+        rows = res["beds"]["rows"]
+        body = "".join(f"<tr><td>{r['run_dir']}</td><td>{r['n_impacts']}</td>" + "".join(
+            f"<td>{r[q]:.3g} &plusmn; {r[f'{q}_err']:.2g}</td>" for q in QUANTITIES)
+            + f"<td>{r['reproduce_wall_s']:.0f}</td></tr>" for r in rows)
+        imp_html += ("<h2>DEM: bed realisation</h2><p>" + res["reading"]["beds"] + "</p>"
+                     "<table border=1 cellpadding=3><tr><th>run</th><th>impacts</th>"
+                     + "".join(f"<th>{q}</th>" for q in QUANTITIES)
+                     + f"<th>reproduce wall [s]</th></tr>{body}</table>")
     if "impacts" in img:
         im = res["impacts"]
         imp_html += (f"<h2>DEM: number of impacts</h2><img src='data:image/png;base64,{img['impacts']}'>"
