@@ -180,15 +180,20 @@ def dt_section(run_dir: Path, fractions=(10, 25, 50, 100, 200)) -> dict:
                            progress=False, dt_s=tc / frac)
         wall = sum(float(np.load(sp.path)["wall_s"]) for sp in specs)
         law = fit_attenuation(load_impacts(sub), d, d, **kw).law
+        k = k_from_attenuation(law, method="linear")
         rows.append({"dt_over_tc": 1 / frac, "dt_s": tc / frac, "impacts": n_imp,
                      "wall_s_one_core": wall, "elapsed_s": _time.perf_counter() - t0,
                      "failed": len(res["failed"]), "gamma1": law.gamma1, "gamma2": law.gamma2,
-                     "beta0": law.beta0, "k": k_from_attenuation(law, method="linear").k,
-                     "stderr": law.stderr})
+                     "beta0": law.beta0, "k": k.k, "stderr": law.stderr,
+                     "gamma1_err": law.stderr["gamma1"], "gamma2_err": law.stderr["gamma2"],
+                     "beta0_err": law.stderr["beta0"], "k_err": k.k_err})
     ref = rows[-1]
     for r in rows:
         for q in ("gamma1", "gamma2", "beta0", "k"):
             r[f"{q}_rel_error"] = abs(r[q] - ref[q]) / abs(ref[q])
+            # the same bed and impact points at every dt: the fits are not independent, so the
+            # error bar is the fit's own 1-sigma error at that dt, not a combination
+            r[f"{q}_rel_error_bar"] = r[f"{q}_err"] / abs(ref[q])
     return {"run_dir": str(run_dir), "contact_time_s": tc, "speed_mps": v, "rows": rows}
 
 
@@ -460,16 +465,23 @@ def _plots(res, out: Path):
     if res.get("dt"):
         rows = res["dt"]["rows"][:-1]
         fig, ax = plt.subplots(figsize=(5.5, 4))
-        for q in ("gamma1", "gamma2", "beta0", "k"):
-            ax.plot([r["wall_s_one_core"] for r in rows], [max(r[f"{q}_rel_error"], 1e-6) for r in rows],
-                    "o-", label=q)
+        for k, q in enumerate(("gamma1", "gamma2", "beta0", "k")):
+            t = [r["wall_s_one_core"] * (1 + 0.03 * (k - 1.5)) for r in rows]
+            y = np.array([max(r[f"{q}_rel_error"], 1e-4) for r in rows])
+            if all(f"{q}_rel_error_bar" in r for r in rows):
+                e = np.array([r[f"{q}_rel_error_bar"] for r in rows])
+                ax.errorbar(t, y, yerr=[np.minimum(e, y * 0.999), e], fmt="o-", capsize=3,
+                            label=q)
+            else:
+                ax.plot(t, y, "o-", label=q)
         for r in rows:
-            ax.annotate(f"tc/{round(1 / r['dt_over_tc'])}", (r["wall_s_one_core"], max(r["k_rel_error"], 1e-6)),
+            ax.annotate(f"tc/{round(1 / r['dt_over_tc'])}", (r["wall_s_one_core"], max(r["k_rel_error"], 1e-4)),
                         fontsize=7)
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("wall time of the impacts, one core [s]")
         ax.set_ylabel("relative difference from dt = t_c/200 [-]")
+        ax.set_title("error bars: the fit's 1-sigma error at that dt (same impacts)", fontsize=8)
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3, which="both")
         fig.tight_layout()

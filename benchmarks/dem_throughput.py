@@ -144,7 +144,15 @@ def main(argv=None):
     ap.add_argument("--cases", default=",".join(CASES))
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "benchmarks")
     ap.add_argument("--no-lammps", action="store_true", help="skip the LAMMPS runs")
+    ap.add_argument("--render-only", action="store_true",
+                    help="rewrite the plot and the HTML page from the existing JSON")
     a = ap.parse_args(argv)
+    if a.render_only:
+        out = json.loads((a.out / "dem_throughput.json").read_text())
+        _plot(out["rows"], out.get("lammps_rows", []), a.out / "dem_throughput.png")
+        _html(out, a.out)
+        print(f"written: {a.out / 'dem_throughput.html'}")
+        return
     bed = make_bed(a.count, ROOT / "benchmarks" / ".cache")
     rows = []
     for name in a.cases.split(","):
@@ -199,7 +207,47 @@ def main(argv=None):
         for r in rows:
             w.writerow({k: v for k, v in r.items() if k != "lammps_reference_per_s"})
     _plot(rows, lmp_rows, a.out / "dem_throughput.png")
-    print(f"written: {a.out / 'dem_throughput.json'}")
+    _html(out, a.out)
+    print(f"written: {a.out / 'dem_throughput.json'}, {a.out / 'dem_throughput.html'}")
+
+
+def _html(out: dict, folder: Path):
+    """The table and the bar chart as one page (reports/benchmarks/dem_throughput.html)."""
+    import base64
+
+    img = base64.b64encode((folder / "dem_throughput.png").read_bytes()).decode()
+    lmp = {(r["case"], r["ranks"]): r for r in out.get("lammps_rows", [])}
+    body = ""
+    for r in out["rows"]:
+        lr = lmp.get((r["case"], r["threads"]))
+        ref = r.get("lammps_reference_per_s")
+        body += (f"<tr><td>{r['case']}</td><td>{r['threads']}</td>"
+                 f"<td>{r['particle_steps_per_s'] / 1e6:.2f}</td>"
+                 f"<td>{r['relative_to_bare_hooke']:.2f}</td>"
+                 f"<td>{lr['particle_steps_per_s'] / 1e6:.2f}</td>" if lr else
+                 f"<tr><td>{r['case']}</td><td>{r['threads']}</td>"
+                 f"<td>{r['particle_steps_per_s'] / 1e6:.2f}</td>"
+                 f"<td>{r['relative_to_bare_hooke']:.2f}</td><td>-</td>")
+        body += (f"<td>{r['ratio_to_lammps_measured']:.2f}</td>" if lr else "<td>-</td>")
+        body += (f"<td>{ref[0] / 1e6:.1f}-{ref[1] / 1e6:.1f}</td></tr>" if ref else
+                 "<td>-</td></tr>")
+    ver = next(iter(lmp.values()))["lammps"] if lmp else "not run"
+    html = f"""<!doctype html><html><head><meta charset="utf-8"><title>DEM throughput</title>
+<style>body{{font-family:sans-serif;max-width:1000px;margin:2em auto}}img{{width:100%}}
+td,th{{padding:3px 8px;text-align:right}}</style></head><body>
+<h1>DEM throughput: the paper's bed, impact phase</h1>
+<p>{out['rows'][0]['particles']} spheres, dt = {out['dt_s']:g} s, {out['rows'][0]['steps']} timed
+steps after {out.get('warmup_steps', 200)} warm-up steps; dem {out['dem']}, numba {out['numba']},
+{out['cores']} cores. LAMMPS ({ver}) on the same bed, projectile, contact law, walls, skin and
+steps (dem/lammps.py), 1 and 2 MPI ranks, in the same run of
+<code>python benchmarks/dem_throughput.py</code>.</p>
+<img src="data:image/png;base64,{img}">
+<table border=1 style="border-collapse:collapse"><tr><th>case</th><th>threads / ranks</th>
+<th>dem [M particle-steps/s]</th><th>dem / bare hooke</th><th>LAMMPS here [M/s]</th>
+<th>dem / LAMMPS</th><th>LAMMPS quoted in DEM_NOTES [M/s]</th></tr>{body}</table>
+<p>No LAMMPS row for cohesion (no capillary bridge in its GRANULAR package) nor for our probes.
+</p></body></html>"""
+    (folder / "dem_throughput.html").write_text(html)
 
 
 def _plot(rows, lmp_rows, path):
