@@ -324,6 +324,29 @@ def _half_to_full_hist(start, nbr, hstart, hnbr, hist_h):
 
 
 @njit(**NJIT)
+def _pair_geometry(x, j, xi0, xi1, xi2, ri, r):
+    """Contact of i (at xi, radius ri) with j: (delta, n0, n1, n2) [m], [-], n from i to j."""
+    d0 = x[j, 0] - xi0
+    d1 = x[j, 1] - xi1
+    d2 = x[j, 2] - xi2
+    dist = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    inv = 1.0 / dist
+    return ri + r[j] - dist, d0 * inv, d1 * inv, d2 * inv
+
+
+@njit(**NJIT)
+def _half_normal(law, kn, estar, damp, reff, delta, vn):
+    """Normal force [N] with the per-pair constants of _half_list, and (R* delta)^(1/4)
+    (hertz; 1 for hooke), which the tangential damping needs: (fn, sq, q4) with sq = sqrt(R*
+    delta) (hertz; 0 for hooke)."""
+    if law == 0:
+        return kn * delta - damp * vn, 0.0, 1.0
+    sq = math.sqrt(reff * delta)
+    q4 = math.sqrt(sq)
+    return (4.0 / 3.0) * estar * sq * delta - damp * q4 * vn, sq, q4
+
+
+@njit(**NJIT)
 def _half_rows(x, v, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar, f, maxov, i0, i1,
                buf):
     """Rows i0..i1-1 of the half list: first the entries in contact are collected without a
@@ -353,21 +376,9 @@ def _half_rows(x, v, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar, f, maxo
         for k in range(c):
             p = buf[k]
             j = hnbr[p]
-            d0 = x[j, 0] - xi0
-            d1 = x[j, 1] - xi1
-            d2 = x[j, 2] - xi2
-            dist = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-            delta = ri + r[j] - dist
-            inv = 1.0 / dist
-            n0 = d0 * inv
-            n1 = d1 * inv
-            n2 = d2 * inv
+            delta, n0, n1, n2 = _pair_geometry(x, j, xi0, xi1, xi2, ri, r)
             vn = (v[j, 0] - vi0) * n0 + (v[j, 1] - vi1) * n1 + (v[j, 2] - vi2) * n2
-            if law == 0:
-                fn = kn * delta - damp[p] * vn
-            else:
-                sq = math.sqrt(reff[p] * delta)
-                fn = (4.0 / 3.0) * estar * sq * delta - damp[p] * math.sqrt(sq) * vn
+            fn, _, _ = _half_normal(law, kn, estar, damp[p], reff[p], delta, vn)
             a0 = fn * n0
             a1 = fn * n1
             a2 = fn * n2
@@ -487,26 +498,11 @@ def _half_rows_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, es
         for k in range(c):
             p = buf[k]
             j = hnbr[p]
-            d0 = x[j, 0] - xi0
-            d1 = x[j, 1] - xi1
-            d2 = x[j, 2] - xi2
-            dist = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-            delta = ri + r[j] - dist
-            inv = 1.0 / dist
-            n0 = d0 * inv
-            n1 = d1 * inv
-            n2 = d2 * inv
+            delta, n0, n1, n2 = _pair_geometry(x, j, xi0, xi1, xi2, ri, r)
             vn = (v[j, 0] - v[i, 0]) * n0 + (v[j, 1] - v[i, 1]) * n1 + (v[j, 2] - v[i, 2]) * n2
-            if law == 0:
-                fn = kn * delta - damp[p] * vn
-                s_n = kn
-                eta_t = 0.5 * damp[p]
-            else:
-                sq = math.sqrt(reff[p] * delta)
-                q4 = math.sqrt(sq)
-                fn = (4.0 / 3.0) * estar * sq * delta - damp[p] * q4 * vn
-                s_n = 2.0 * estar * sq
-                eta_t = 0.5 * damp[p] * q4
+            fn, sq, q4 = _half_normal(law, kn, estar, damp[p], reff[p], delta, vn)
+            s_n = kn if law == 0 else 2.0 * estar * sq  # tangent stiffness S_n [N/m]
+            eta_t = 0.5 * damp[p] * q4
             li = ri - 0.5 * delta
             lj = r[j] - 0.5 * delta
             a0 = li * w[i, 0] + lj * w[j, 0]
