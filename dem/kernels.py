@@ -7,9 +7,11 @@ Shapes: x, v, f, w (angular velocity), tq (torque): (N, 3) float64; r (radius), 
 inv_m, inv_I: (N,); active: (N,) bool (False once a particle left through the open top).
 The neighbour list is full (each pair in both rows) in CSR form, start (N+1,), nbr (M,), each
 row sorted by the neighbours' ids, so every particle's force is summed by one thread in a fixed
-order: results of the full-list kernels (friction, cohesion) do not depend on the thread count
-or on when the list was rebuilt. Frictionless scenes use a half list derived from it (each
-pair once; see "half list" below), whose results do not depend on the thread count either.
+order: results of the full-list kernels do not depend on the thread count or on when the list
+was rebuilt. With particles sorted by cell (the engine's default) the contact, friction and
+capillary forces come from a half list derived from it (each pair once; see "half list" below),
+whose results do not depend on the thread count either; the full-list kernels are the
+fallback without reordering and the reference the half-list ones are tested against.
 Law codes: 0 hooke, 1 hertz (see :mod:`dem.contact` for the equations).
 """
 
