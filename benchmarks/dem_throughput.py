@@ -221,16 +221,12 @@ def _html(out: dict, folder: Path):
     for r in out["rows"]:
         lr = lmp.get((r["case"], r["threads"]))
         ref = r.get("lammps_reference_per_s")
-        body += (f"<tr><td>{r['case']}</td><td>{r['threads']}</td>"
-                 f"<td>{r['particle_steps_per_s'] / 1e6:.2f}</td>"
-                 f"<td>{r['relative_to_bare_hooke']:.2f}</td>"
-                 f"<td>{lr['particle_steps_per_s'] / 1e6:.2f}</td>" if lr else
-                 f"<tr><td>{r['case']}</td><td>{r['threads']}</td>"
-                 f"<td>{r['particle_steps_per_s'] / 1e6:.2f}</td>"
-                 f"<td>{r['relative_to_bare_hooke']:.2f}</td><td>-</td>")
-        body += (f"<td>{r['ratio_to_lammps_measured']:.2f}</td>" if lr else "<td>-</td>")
-        body += (f"<td>{ref[0] / 1e6:.1f}-{ref[1] / 1e6:.1f}</td></tr>" if ref else
-                 "<td>-</td></tr>")
+        cells = [r["case"], r["threads"], f"{r['particle_steps_per_s'] / 1e6:.2f}",
+                 f"{r['relative_to_bare_hooke']:.2f}",
+                 f"{lr['particle_steps_per_s'] / 1e6:.2f}" if lr else "-",
+                 f"{r['ratio_to_lammps_measured']:.2f}" if lr else "-",
+                 f"{ref[0] / 1e6:.1f}-{ref[1] / 1e6:.1f}" if ref else "-"]
+        body += "<tr>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>"
     ver = next(iter(lmp.values()))["lammps"] if lmp else "not run"
     html = f"""<!doctype html><html><head><meta charset="utf-8"><title>DEM throughput</title>
 <style>body{{font-family:sans-serif;max-width:1000px;margin:2em auto}}img{{width:100%}}

@@ -193,12 +193,7 @@ def _pair_forces_frictionless(x, v, r, m, start, nbr, law, kn, ce, estar, de, f,
             rs = r[i] + r[j]
             if dist2 >= rs * rs:
                 continue
-            dist = math.sqrt(dist2)
-            delta = rs - dist
-            inv = 1.0 / dist
-            n0 = d0 * inv
-            n1 = d1 * inv
-            n2 = d2 * inv
+            delta, n0, n1, n2 = _pair_geometry(x, j, x[i, 0], x[i, 1], x[i, 2], r[i], r)
             vn = (v[j, 0] - v[i, 0]) * n0 + (v[j, 1] - v[i, 1]) * n1 + (v[j, 2] - v[i, 2]) * n2
             m_eff = m[i] * m[j] / (m[i] + m[j])
             r_eff = r[i] * r[j] / rs
@@ -596,12 +591,7 @@ def _pair_forces_friction(x, v, w, r, m, start, nbr, law, kn, ce, estar, de, kt_
                 hist[p, 1] = 0.0
                 hist[p, 2] = 0.0
                 continue
-            dist = math.sqrt(dist2)
-            delta = rs - dist
-            inv = 1.0 / dist
-            n0 = d0 * inv
-            n1 = d1 * inv
-            n2 = d2 * inv
+            delta, n0, n1, n2 = _pair_geometry(x, j, x[i, 0], x[i, 1], x[i, 2], r[i], r)
             vn = (v[j, 0] - v[i, 0]) * n0 + (v[j, 1] - v[i, 1]) * n1 + (v[j, 2] - v[i, 2]) * n2
             m_eff = m[i] * m[j] / (m[i] + m[j])
             r_eff = r[i] * r[j] / rs

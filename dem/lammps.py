@@ -68,8 +68,7 @@ def _pair_and_walls(scene, m_pair: float, r_pair: float, m_wall: float) -> tuple
             return de * math.sqrt(2.0 * estar * sq * m) / (sq * m)
         g_pp = gamma(m_eff, r_pair / 2.0)
         g_pw = gamma(m_wall, r_pair)
-        style = wall_style = "hertz/history"
-        style = "gran/" + style
+        style, wall_style = "gran/hertz/history", "hertz/history"
     kt = ratio * kn
     pair = f"pair_style {style} {kn:.10g} {kt:.10g} {g_pp:.10g} {0.5 * g_pp:.10g} {mu_pp:g} 1"
     wall = [wall_style, f"{kn:.10g}", f"{kt:.10g}", f"{g_pw:.10g}", f"{0.5 * g_pw:.10g}",
