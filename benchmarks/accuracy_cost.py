@@ -43,6 +43,8 @@ from labkit.reduce import ReductionParams, reduce_samples  # noqa: E402
 from labkit.synth import SynthConfig, synth_waveform  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
+#: what the DEM sections compare: the fitted exponents and width, and k for the lab geometry
+QUANTITIES = ("gamma1", "gamma2", "beta0", "k")
 
 
 def k_section(fast: bool) -> dict:
@@ -141,7 +143,7 @@ def impacts_section(run_dir: Path, subsets: int = 8) -> dict:
         if not vals:
             continue
         row = {"n_impacts": n, "wall_s": n * t_imp, "n_fits": len(vals)}
-        for q in ("gamma1", "gamma2", "beta0", "k"):
+        for q in QUANTITIES:
             e = np.array([x[q] - full[q] for x in vals])
             row[f"{q}_rms_error"] = float(np.sqrt(np.mean(e**2)))
             row[f"{q}_rel_rms_error"] = float(np.sqrt(np.mean(e**2)) / abs(full[q]))
@@ -189,15 +191,13 @@ def dt_section(run_dir: Path, fractions=(10, 25, 50, 100, 200)) -> dict:
                      "beta0_err": law.stderr["beta0"], "k_err": k.k_err})
     ref = rows[-1]
     for r in rows:
-        for q in ("gamma1", "gamma2", "beta0", "k"):
+        for q in QUANTITIES:
             r[f"{q}_rel_error"] = abs(r[q] - ref[q]) / abs(ref[q])
             # the same bed and impact points at every dt: the fits are not independent, so the
             # error bar is the fit's own 1-sigma error at that dt, not a combination
             r[f"{q}_rel_error_bar"] = r[f"{q}_err"] / abs(ref[q])
     return {"run_dir": str(run_dir), "contact_time_s": tc, "speed_mps": v, "rows": rows}
 
-
-QUANTITIES = ("gamma1", "gamma2", "beta0", "k")
 
 
 def _fit_setting(run_dir: Path, n_imp: int | None = None) -> dict:
@@ -278,6 +278,7 @@ def _differences(rows, ref):
             r[f"{q}_rel_diff"] = abs(diff) / abs(ref[q])
             r[f"{q}_rel_diff_err"] = float(err / abs(ref[q]))
             r[f"{q}_diff_sigmas"] = float(abs(diff) / err) if r is not ref and err > 0 else 0.0
+        r["is_reference"] = r is ref
 
 
 def _reference(paper_run: Path, doc0: dict, rep: dict, n_imp: int) -> dict:
@@ -365,10 +366,26 @@ def beds_section(runs) -> dict:
     return out
 
 
+def _finish_loglog(fig, ax, path: Path, xlabel: str, ylabel: str, legend_fontsize=None,
+                   title: str | None = None, title_fontsize: float = 9) -> Path:
+    """Log-log axes, labels, legend and grid; save at 130 dpi and close."""
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    if title:
+        ax.set_title(title, fontsize=title_fontsize)
+    ax.legend(fontsize=legend_fontsize)
+    ax.grid(alpha=0.3, which="both")
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path
+
+
 def _dem_setting_plot(sec, key, label, fmt, out, name, title):
-    rows = [r for r in sec["rows"]]
-    ref_i = next(i for i, r in enumerate(rows) if r[f"{QUANTITIES[0]}_diff_sigmas"] == 0.0
-                 and r["gamma1_rel_diff"] == 0.0)
+    rows = sec["rows"]
+    ref = next(r for r in rows if r["is_reference"])
     fig, ax = plt.subplots(figsize=(6, 4.2))
     for r in rows:
         if not r.get("fit_ok", True):
@@ -376,31 +393,21 @@ def _dem_setting_plot(sec, key, label, fmt, out, name, title):
             ax.annotate(f"{fmt(r[key])}: fit failed", (r["impact_wall_s"] / r["n_impacts"], 0.3),
                         fontsize=7, color="r", rotation=90, va="center")
     for k, q in enumerate(QUANTITIES):
-        sel = [r for i, r in enumerate(rows) if i != ref_i and r.get("fit_ok", True)]
+        sel = [r for r in rows if not r["is_reference"] and r.get("fit_ok", True)]
         t = [(r["impact_wall_s"] / r["n_impacts"]) * (1 + 0.03 * (k - 1.5)) for r in sel]
         y = np.maximum([r[f"{q}_rel_diff"] for r in sel], 1e-3)
         e = [r[f"{q}_rel_diff_err"] for r in sel]
         ax.errorbar(t, y, yerr=[np.minimum(e, y - 1e-3 * 0.999), e], fmt="o-", capsize=3,
                     label=q)
     for r in rows:
-        if r is not rows[ref_i] and r.get("fit_ok", True):
+        if not r["is_reference"] and r.get("fit_ok", True):
             ax.annotate(fmt(r[key]), (r["impact_wall_s"] / r["n_impacts"], r["k_rel_diff"] + 1e-3),
                         fontsize=7)
-    ref = rows[ref_i]
     ax.axvline(ref["impact_wall_s"] / ref["n_impacts"], color="0.6", ls=":")
     ax.annotate(f"reference: {fmt(ref[key])}", (ref["impact_wall_s"] / ref["n_impacts"], 1.2e-3),
                 fontsize=7, rotation=90, va="bottom")
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("wall time of one impact, one core [s]")
-    ax.set_ylabel(f"|relative difference| from the reference {label} [-]")
-    ax.set_title(title, fontsize=9)
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3, which="both")
-    fig.tight_layout()
-    fig.savefig(out / name, dpi=130)
-    plt.close(fig)
-    return out / name
+    return _finish_loglog(fig, ax, out / name, "wall time of one impact, one core [s]",
+                          f"|relative difference| from the reference {label} [-]", 8, title)
 
 
 def _plots(res, out: Path):
@@ -414,16 +421,8 @@ def _plots(res, out: Path):
     for r in mc:
         ax.annotate(f"{r['n_draws']:.0e}", (r["time_s"], r["interval_error"]), fontsize=7)
     ax.plot([lin["time_s"]], [lin["interval_error"]], "rs", label="linear (symmetric)")
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("wall time [s]")
-    ax.set_ylabel("error of the 68 % interval ends [-]")
-    ax.legend()
-    ax.grid(alpha=0.3, which="both")
-    fig.tight_layout()
-    fig.savefig(out / "k_draws.png", dpi=130)
-    plt.close(fig)
-    figs["k"] = out / "k_draws.png"
+    figs["k"] = _finish_loglog(fig, ax, out / "k_draws.png", "wall time [s]",
+                               "error of the 68 % interval ends [-]")
     p = res["pick"]["rows"]
     fig, ax = plt.subplots(figsize=(5.5, 4))
     for lp in (False, True):
@@ -434,38 +433,23 @@ def _plots(res, out: Path):
             for r in sel:
                 ax.annotate(f"{r['sampling_rate_hz'] / 1e3:g}k", (r["time_per_shot_s"],
                                                                  r["rms_rel_error"]), fontsize=6)
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("wall time per shot [s]")
-    ax.set_ylabel("rms relative error of alpha_peak [-]")
-    ax.legend(fontsize=7)
-    ax.grid(alpha=0.3, which="both")
-    fig.tight_layout()
-    fig.savefig(out / "picking.png", dpi=130)
-    plt.close(fig)
-    figs["pick"] = out / "picking.png"
+    figs["pick"] = _finish_loglog(fig, ax, out / "picking.png", "wall time per shot [s]",
+                                  "rms relative error of alpha_peak [-]", 7)
     if res.get("impacts"):
         rows = [r for r in res["impacts"]["rows"] if r["n_impacts"] < res["impacts"]["n_available"]]
         fig, ax = plt.subplots(figsize=(5.5, 4))
-        for q in ("gamma1", "gamma2", "beta0", "k"):
+        for q in QUANTITIES:
             ax.plot([r["wall_s"] for r in rows], [r[f"{q}_rel_rms_error"] for r in rows], "o-",
                     label=q)
         for r in rows:
             ax.annotate(str(r["n_impacts"]), (r["wall_s"], r["k_rel_rms_error"]), fontsize=7)
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        ax.set_xlabel("wall time of the impacts [s] (2 cores: halve)")
-        ax.set_ylabel(f"relative rms error against all {res['impacts']['n_available']} impacts [-]")
-        ax.legend(fontsize=8)
-        ax.grid(alpha=0.3, which="both")
-        fig.tight_layout()
-        fig.savefig(out / "dem_impacts.png", dpi=130)
-        plt.close(fig)
-        figs["impacts"] = out / "dem_impacts.png"
+        figs["impacts"] = _finish_loglog(
+            fig, ax, out / "dem_impacts.png", "wall time of the impacts [s] (2 cores: halve)",
+            f"relative rms error against all {res['impacts']['n_available']} impacts [-]", 8)
     if res.get("dt"):
         rows = res["dt"]["rows"][:-1]
         fig, ax = plt.subplots(figsize=(5.5, 4))
-        for k, q in enumerate(("gamma1", "gamma2", "beta0", "k")):
+        for k, q in enumerate(QUANTITIES):
             t = [r["wall_s_one_core"] * (1 + 0.03 * (k - 1.5)) for r in rows]
             y = np.array([max(r[f"{q}_rel_error"], 1e-4) for r in rows])
             if all(f"{q}_rel_error_bar" in r for r in rows):
@@ -477,17 +461,10 @@ def _plots(res, out: Path):
         for r in rows:
             ax.annotate(f"tc/{round(1 / r['dt_over_tc'])}", (r["wall_s_one_core"], max(r["k_rel_error"], 1e-4)),
                         fontsize=7)
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        ax.set_xlabel("wall time of the impacts, one core [s]")
-        ax.set_ylabel("relative difference from dt = t_c/200 [-]")
-        ax.set_title("error bars: the fit's 1-sigma error at that dt (same impacts)", fontsize=8)
-        ax.legend(fontsize=8)
-        ax.grid(alpha=0.3, which="both")
-        fig.tight_layout()
-        fig.savefig(out / "dem_dt.png", dpi=130)
-        plt.close(fig)
-        figs["dt"] = out / "dem_dt.png"
+        figs["dt"] = _finish_loglog(
+            fig, ax, out / "dem_dt.png", "wall time of the impacts, one core [s]",
+            "relative difference from dt = t_c/200 [-]", 8,
+            "error bars: the fit's 1-sigma error at that dt (same impacts)", 8)
     if res.get("size"):
         figs["size"] = _dem_setting_plot(
             res["size"], "radius_d", "(R = 20 d)", lambda v: f"R={v:g}d", out, "dem_size.png",
@@ -512,8 +489,7 @@ def _setting_table(sec, key) -> str:
 
 
 def _setting_reading(sec, key, fmt) -> str:
-    rows = [r for r in sec["rows"] if not r.get("fit_ok", True) or r["gamma1_rel_diff"] > 0
-            or r["gamma1_diff_sigmas"] > 0]
+    rows = [r for r in sec["rows"] if not r["is_reference"]]
     parts = []
     for r in rows:
         if not r.get("fit_ok", True):
