@@ -366,7 +366,11 @@ class Simulation:
         hi = xa.max(0) + 1e-9
         cell = 2 * float(s.r.max()) + self.reach
         ncell = np.maximum(1, np.minimum(((hi - lo) / cell).astype(np.int64), 256))
-        cs, ci = K._build_cells(pos, act, lo, cell, ncell)
+        # the axis with the most cells varies slowest in memory: the half list's chunks (one
+        # layer of cells across it each) are then as many and as thin as the scene allows
+        major = int(np.argmax(ncell[::-1]))
+        major = 2 - major  # ties go to z
+        cs, ci = K._build_cells(pos, act, lo, cell, ncell, major)
         old_start = self.start
         old_nbr_ids = s.ids[self.nbr] if self.friction and len(self.nbr) else None
         old_hist = self.history_full() if old_nbr_ids is not None else None
@@ -380,8 +384,8 @@ class Simulation:
             ci = np.arange(len(ci), dtype=np.int64)
             act = s.active
         while True:
-            start, nbr, over = K._build_neighbors(pos, s.r, s.ids, act, lo, cell, ncell, cs, ci,
-                                                  self.reach, self.row_cap)
+            start, nbr, over = K._build_neighbors(pos, s.r, s.ids, act, lo, cell, ncell, major,
+                                                  cs, ci, self.reach, self.row_cap)
             if over <= self.row_cap:
                 break
             self.row_cap = int(over) + 16
@@ -393,8 +397,8 @@ class Simulation:
                 hist = np.zeros((len(nbr), 3))
         self.start, self.nbr = start, nbr
         if self.half:
-            # chunks: the rows of each layer of cells (z-major cell order: layers are contiguous)
-            self._set_half(cs[::ncell[0] * ncell[1]], pos)
+            # chunks: the rows of each layer of cells across the major axis (contiguous)
+            self._set_half(cs[::int(np.prod(ncell)) // int(ncell[major])], pos)
         if self.friction:
             self.set_history_full(hist)
         if self.n_walls:
@@ -448,7 +452,11 @@ class Simulation:
             idx = np.arange(ph, nch, 2)
             work = self.work[self.chunk[idx + 1]] - self.work[self.chunk[idx]]
             cum = np.concatenate([[0], np.cumsum(work)])
-            g[ph, 1:t] = np.searchsorted(cum, cum[-1] * np.arange(1, t) / t)
+            target = cum[-1] * np.arange(1, t) / t
+            k = np.minimum(np.searchsorted(cum, target), len(idx))
+            # the boundary nearest each equal share (one chunk is a sizeable part of a phase)
+            k -= (k > 0) & (target - cum[np.maximum(k - 1, 0)] < cum[k] - target)
+            g[ph, 1:t] = k
             g[ph, t] = len(idx)
         self.groups, self._groups_for = np.maximum.accumulate(g, axis=1), t
         return self.groups

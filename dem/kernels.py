@@ -24,6 +24,13 @@ from numba import njit, prange
 
 from .config import NJIT, NJIT_PARALLEL
 
+#: Row indices in the hot loops are cast to unsigned: numba adds a negative-index wrap-around
+#: (a compare and select) to every access with a signed index and none with an unsigned one.
+#: On the paper bed's pair kernel, 1 thread: 2.39 -> 1.89 ms, bit-identical forces
+#: (benchmarks/dem_throughput.py shows the whole step). Keep arithmetic on these indices in
+#: unsigned operands: numba types uint64 + int64 as int64.
+_U = np.uint64
+
 
 # ---------------------------------------------------------------------------- cells, lists
 @njit(**NJIT)
@@ -38,8 +45,20 @@ def _cell_of(x0, x1, x2, lo, cell, ncell):
 
 
 @njit(**NJIT)
-def _build_cells(x, active, lo, cell, ncell):
-    """Counting sort of particles into cells: (cell_start (C+1,), cell_items (n_active,))."""
+def _cell_index(cx, cy, cz, ncell, major):
+    """Linear index of cell (cx, cy, cz), axis ``major`` (0, 1, 2) varying slowest: the cells
+    of one layer across that axis are contiguous (the half list's chunks)."""
+    if major == 2:
+        return (cz * ncell[1] + cy) * ncell[0] + cx
+    if major == 1:
+        return (cy * ncell[2] + cz) * ncell[0] + cx
+    return (cx * ncell[2] + cz) * ncell[1] + cy
+
+
+@njit(**NJIT)
+def _build_cells(x, active, lo, cell, ncell, major):
+    """Counting sort of particles into cells (linear index :func:`_cell_index`):
+    (cell_start (C+1,), cell_items (n_active,))."""
     n = x.shape[0]
     nc = ncell[0] * ncell[1] * ncell[2]
     cid = np.empty(n, np.int64)
@@ -47,7 +66,7 @@ def _build_cells(x, active, lo, cell, ncell):
     for i in range(n):
         if active[i]:
             cx, cy, cz = _cell_of(x[i, 0], x[i, 1], x[i, 2], lo, cell, ncell)
-            c = (cz * ncell[1] + cy) * ncell[0] + cx
+            c = _cell_index(cx, cy, cz, ncell, major)
             cid[i] = c
             counts[c + 1] += 1
         else:
@@ -65,7 +84,8 @@ def _build_cells(x, active, lo, cell, ncell):
 
 
 @njit(**NJIT_PARALLEL)
-def _build_neighbors(x, r, ids, active, lo, cell, ncell, cell_start, cell_items, reach, cap):
+def _build_neighbors(x, r, ids, active, lo, cell, ncell, major, cell_start, cell_items, reach,
+                     cap):
     """Full neighbour list: j in row i when |x_i - x_j| < r_i + r_j + reach, each row sorted
     by the neighbours' ids (so that the order of summation does not depend on the order of
     the particles in memory).
@@ -97,7 +117,7 @@ def _build_neighbors(x, r, ids, active, lo, cell, ncell, cell_start, cell_items,
                     xx = cx + dx
                     if xx < 0 or xx >= ncell[0]:
                         continue
-                    c = (z * ncell[1] + y) * ncell[0] + xx
+                    c = _cell_index(xx, y, z, ncell, major)
                     for k in range(cell_start[c], cell_start[c + 1]):
                         j = cell_items[k]
                         if j == i:
@@ -211,8 +231,10 @@ def _pair_forces_frictionless(x, v, r, m, start, nbr, law, kn, ce, estar, de, f,
 
 
 # ---------------------------------------------------------------------------- half list
-# Frictionless scenes compute each pair once. The particles are sorted by cell in memory
-# (z-major), so for a pair (i, j > i) particle j lies in i's layer of cells or in the next one.
+# Frictionless scenes compute each pair once. The particles are sorted by cell in memory, the
+# axis with the most cells varying slowest (_cell_index; z for a tall column, x across a wide
+# bed: more, thinner layers balance the threads better), so for a pair (i, j > i) particle j
+# lies in i's layer of cells across that axis or in the next one.
 # One "chunk" is one layer of cells; a chunk's rows write into their own layer and the next
 # one, so the even chunks can run in parallel, then the odd ones, with no two threads writing
 # the same particle. Within a chunk the rows run in memory order. The order of summation is
@@ -348,21 +370,22 @@ def _half_rows(x, v, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar, f, maxo
                buf):
     """Rows i0..i1-1 of the half list: first the entries in contact are collected without a
     branch (a mispredicted branch per entry costs more than the test), then each force is
-    added to i and, with the opposite sign, to j. buf: scratch of at least the longest row."""
-    for i in range(i0, i1):
+    added to i and, with the opposite sign, to j. buf: uint64 scratch of at least the longest row."""
+    for ii in range(i0, i1):
+        i = _U(ii)
         xi0 = x[i, 0]
         xi1 = x[i, 1]
         xi2 = x[i, 2]
         ri = r[i]
-        c = 0
-        for p in range(hstart[i], hstart[i + 1]):
-            j = hnbr[p]
+        c = _U(0)
+        for p in range(_U(hstart[i]), _U(hstart[ii + 1])):
+            j = _U(hnbr[p])
             d0 = x[j, 0] - xi0
             d1 = x[j, 1] - xi1
             d2 = x[j, 2] - xi2
             rs = ri + r[j]
             buf[c] = p
-            c += (d0 * d0 + d1 * d1 + d2 * d2) < rs * rs
+            c += _U((d0 * d0 + d1 * d1 + d2 * d2) < rs * rs)
         vi0 = v[i, 0]
         vi1 = v[i, 1]
         vi2 = v[i, 2]
@@ -372,7 +395,7 @@ def _half_rows(x, v, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar, f, maxo
         mo = maxov[i]
         for k in range(c):
             p = buf[k]
-            j = hnbr[p]
+            j = _U(hnbr[p])
             delta, n0, n1, n2 = _pair_geometry(x, j, xi0, xi1, xi2, ri, r)
             vn = (v[j, 0] - vi0) * n0 + (v[j, 1] - vi1) * n1 + (v[j, 2] - vi2) * n2
             fn, _, _ = _half_normal(law, kn, estar, damp[p], reff[p], delta, vn)
@@ -411,7 +434,7 @@ def _pair_forces_half(x, v, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar, 
     n_tasks = groups.shape[1] - 1
     for phase in range(2):
         for t in prange(n_tasks):
-            buf = np.empty(max(cap, 1), np.int64)
+            buf = np.empty(max(cap, 1), np.uint64)
             for k in range(groups[phase, t], groups[phase, t + 1]):
                 c = 2 * k + phase
                 _half_rows(x, v, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar, f, maxov,
@@ -466,14 +489,15 @@ def _half_rows_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, es
     """Rows i0..i1-1 of the half list with Cundall-Strack friction (the pair terms of
     _pair_forces_friction, computed once: j gets -F and the torque l_j (n x F_t), n from i to
     j). Springs of entries out of contact are reset to zero. hist: (Mh, 3), i relative to j."""
-    for i in range(i0, i1):
+    for ii in range(i0, i1):
+        i = _U(ii)
         xi0 = x[i, 0]
         xi1 = x[i, 1]
         xi2 = x[i, 2]
         ri = r[i]
-        c = 0
-        for p in range(hstart[i], hstart[i + 1]):
-            j = hnbr[p]
+        c = _U(0)
+        for p in range(_U(hstart[i]), _U(hstart[ii + 1])):
+            j = _U(hnbr[p])
             d0 = x[j, 0] - xi0
             d1 = x[j, 1] - xi1
             d2 = x[j, 2] - xi2
@@ -484,7 +508,7 @@ def _half_rows_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, es
             hist[p, 1] *= keep
             hist[p, 2] *= keep
             buf[c] = p
-            c += touch
+            c += _U(touch)
         f0 = 0.0
         f1 = 0.0
         f2 = 0.0
@@ -494,7 +518,7 @@ def _half_rows_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, es
         mo = maxov[i]
         for k in range(c):
             p = buf[k]
-            j = hnbr[p]
+            j = _U(hnbr[p])
             delta, n0, n1, n2 = _pair_geometry(x, j, xi0, xi1, xi2, ri, r)
             vn = (v[j, 0] - v[i, 0]) * n0 + (v[j, 1] - v[i, 1]) * n1 + (v[j, 2] - v[i, 2]) * n2
             fn, sq, q4 = _half_normal(law, kn, estar, damp[p], reff[p], delta, vn)
@@ -558,7 +582,7 @@ def _pair_forces_half_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law,
     n_tasks = groups.shape[1] - 1
     for phase in range(2):
         for t in prange(n_tasks):
-            buf = np.empty(max(cap, 1), np.int64)
+            buf = np.empty(max(cap, 1), np.uint64)
             for k in range(groups[phase, t], groups[phase, t + 1]):
                 c = 2 * k + phase
                 _half_rows_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn,
@@ -670,20 +694,21 @@ def _capillary_forces(x, r, start, nbr, gamma, cos_theta, volume, rupture, f):
 def _half_rows_capillary(x, r, hstart, hnbr, gamma, cos_theta, volume, rupture, f, i0, i1, buf):
     """Rows i0..i1-1 of the half list: liquid-bridge forces (as _capillary_forces), each pair
     once; the bridged entries are collected without a branch first."""
-    for i in range(i0, i1):
+    for ii in range(i0, i1):
+        i = _U(ii)
         xi0 = x[i, 0]
         xi1 = x[i, 1]
         xi2 = x[i, 2]
         ri = r[i]
-        c = 0
-        for p in range(hstart[i], hstart[i + 1]):
-            j = hnbr[p]
+        c = _U(0)
+        for p in range(_U(hstart[i]), _U(hstart[ii + 1])):
+            j = _U(hnbr[p])
             d0 = x[j, 0] - xi0
             d1 = x[j, 1] - xi1
             d2 = x[j, 2] - xi2
             reach = ri + r[j] + rupture
             buf[c] = j
-            c += (d0 * d0 + d1 * d1 + d2 * d2) < reach * reach
+            c += _U((d0 * d0 + d1 * d1 + d2 * d2) < reach * reach)
         f0 = 0.0
         f1 = 0.0
         f2 = 0.0
@@ -720,7 +745,7 @@ def _capillary_forces_half(x, r, hstart, hnbr, gamma, cos_theta, volume, rupture
     n_tasks = groups.shape[1] - 1
     for phase in range(2):
         for t in prange(n_tasks):
-            buf = np.empty(max(cap, 1), np.int64)
+            buf = np.empty(max(cap, 1), np.uint64)
             for k in range(groups[phase, t], groups[phase, t + 1]):
                 c = 2 * k + phase
                 _half_rows_capillary(x, r, hstart, hnbr, gamma, cos_theta, volume, rupture, f,
@@ -754,7 +779,7 @@ def _wall_forces_frictionless(x, v, r, m, cand, planes, radii, law, kn, ce, esta
     candidates ``cand`` (particles within the skin of a wall at the last rebuild)."""
     nw = planes.shape[0] + radii.shape[0]
     for q in prange(cand.shape[0]):
-        i = cand[q]
+        i = _U(cand[q])
         for k in range(nw):
             delta, n0, n1, n2 = _wall_contact(x[i, 0], x[i, 1], x[i, 2], r[i], planes, k,
                                             radii)
@@ -777,7 +802,7 @@ def _wall_forces_friction(x, v, w, r, m, cand, planes, radii, law, kn, ce, estar
     (a particle that leaves the candidate list is out of reach: its springs are zero)."""
     nw = planes.shape[0] + radii.shape[0]
     for q in prange(cand.shape[0]):
-        i = cand[q]
+        i = _U(cand[q])
         for k in range(nw):
             delta, n0, n1, n2 = _wall_contact(x[i, 0], x[i, 1], x[i, 2], r[i], planes, k,
                                             radii)
@@ -819,7 +844,8 @@ def _wall_forces_friction(x, v, w, r, m, cand, planes, radii, law, kn, ce, estar
 @njit(**NJIT_PARALLEL)
 def _kick(v, f, inv_m, g, drag, half_dt, active):
     """v += half_dt (f / m + g - drag v / m)."""
-    for i in prange(v.shape[0]):
+    for ii in prange(v.shape[0]):
+        i = _U(ii)
         if not active[i]:
             continue
         for c in range(3):
@@ -829,7 +855,8 @@ def _kick(v, f, inv_m, g, drag, half_dt, active):
 @njit(**NJIT_PARALLEL)
 def _kick_rot(w, tq, inv_I, half_dt, active):
     """w += half_dt tq / I (spheres: no orientation to track)."""
-    for i in prange(w.shape[0]):
+    for ii in prange(w.shape[0]):
+        i = _U(ii)
         if not active[i]:
             continue
         for c in range(3):
@@ -842,7 +869,8 @@ def _kick_drift(x, v, f, inv_m, g, drag, half_dt, dt, active, x_ref, disp2):
     v += half_dt (f / m + g - drag v / m), then x += dt v; disp2[i] = |x - x_ref|^2 [m2].
     Returns max(disp2), the Verlet-skin criterion."""
     n = x.shape[0]
-    for i in prange(n):
+    for ii in prange(n):
+        i = _U(ii)
         if not active[i]:
             disp2[i] = 0.0
             continue
