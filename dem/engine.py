@@ -301,6 +301,9 @@ class Simulation:
         self.drag = 0.0
         # each pair once (the half list) needs the memory order by cell (kernels: half list)
         self.half = self.reorder
+        # frictionless, no cohesion: the pair forces, the walls and the second half-kick run
+        # as one parallel region (_forces_kick_half; same arithmetic, bit-identical results)
+        self.fused = self.half and not self.friction and not self.cohesion
         self._alloc(x_ref)
 
     # -- arrays --------------------------------------------------------------------------
@@ -314,11 +317,13 @@ class Simulation:
         self.x_ref = s.x.copy()
         self.start = np.zeros(n + 1, np.int64)
         self.nbr = np.zeros(0, np.int64)
+        self.wall_cand = np.zeros(0, np.int64)
         if self.friction:
             self.tq = np.zeros((n, 3))
             self.inv_I = 1.0 / (0.4 * s.m * s.r**2)
             self.hist = np.zeros((0, 3))  # springs per full-list entry (full-list kernel)
             self.hist_h = np.zeros((0, 3))  # ... per half-list entry (half-list kernel)
+            self.hvalid = np.zeros(0, np.uint8)  # ... where hist_h holds the spring
             self.hist_w = np.zeros((n, self.n_walls, 3))
         self.n_rebuilds = 0
         self.row_cap = getattr(self, "row_cap", 48)
@@ -343,8 +348,11 @@ class Simulation:
             plan.append("_capillary_forces_half" if self.half else "_capillary_forces")
         if self.friction:
             plan.append("_kick_rot")
-        return {"kernels": plan, "law": self.scene.contact.law, "reach_m": self.reach,
-                "gravity": bool(np.any(self.g)), "probes": sorted(self.scene.probes)}
+        out = {"kernels": plan, "law": self.scene.contact.law, "reach_m": self.reach,
+               "gravity": bool(np.any(self.g)), "probes": sorted(self.scene.probes)}
+        if self.fused:
+            out["fused"] = "_forces_kick_half: the pair, wall and second-kick kernels in one pass"
+        return out
 
     def rebuild(self, at=None):
         """Cell list -> (reorder particles by cell) -> Verlet list (-> half list) -> wall
@@ -357,6 +365,7 @@ class Simulation:
             self.wall_cand = np.zeros(0, np.int64)
             if self.half:
                 self._set_half(np.zeros(2, np.int64), s.x)
+                self.cand_chunk = np.zeros(2, np.int64)
             if self.friction:
                 self.set_history_full(np.zeros((0, 3)))
             return
@@ -409,6 +418,8 @@ class Simulation:
                 keep[cand] = True
                 self.hist_w[~keep] = 0.0
             self.wall_cand = cand
+        if self.half:  # the wall candidates of each chunk (both sorted by row)
+            self.cand_chunk = np.searchsorted(self.wall_cand, self.chunk)
         self.x_ref[:] = pos
         self.n_rebuilds += 1
 
@@ -429,13 +440,16 @@ class Simulation:
             return self.hist
         if not len(self.nbr):
             return np.zeros((0, 3))
-        return K._half_to_full_hist(self.start, self.nbr, self.hstart, self.hnbr, self.hist_h)
+        springs = np.where(self.hvalid[:, None] == 1, self.hist_h, 0.0)
+        return K._half_to_full_hist(self.start, self.nbr, self.hstart, self.hnbr, springs)
 
     def set_history_full(self, hist: np.ndarray):
         """Set the springs from the full-list form (:meth:`history_full`)."""
         if self.half:
             self.hist_h = np.ascontiguousarray(hist[self.hsrc]) if len(self.hsrc) else \
                 np.zeros((0, 3))
+            # every stored spring is valid (zero where there is none; _half_rows_friction)
+            self.hvalid = np.ones(len(self.hist_h), np.uint8)
         else:
             self.hist = hist
 
@@ -496,8 +510,8 @@ class Simulation:
                 K._pair_forces_half_friction(
                     s.x, s.v, s.w, s.r, self.inv2r, self.hstart, self.hnbr, self.damp, self.reff,
                     self.law, self.kn, self.estar, fr.tangential_stiffness_ratio, fr.mu_pp,
-                    self.dt, self.chunk, self._half_groups(), self.hcap, self.hist_h, self.f,
-                    self.tq, self.maxov)
+                    self.dt, self.chunk, self._half_groups(), self.hcap, self.hist_h,
+                    self.hvalid, self.f, self.tq, self.maxov)
             else:
                 K._pair_forces_friction(s.x, s.v, s.w, s.r, s.m, self.start, self.nbr,
                                         self.law, self.kn, self.ce, self.estar, self.de,
@@ -550,8 +564,16 @@ class Simulation:
             if K._kick_drift(s.x, s.v, self.f, self.inv_m, self.g, self.drag, half, dt, s.active,
                              self.x_ref, self.disp2) > half_skin2:
                 self.rebuild()
-            self.compute_forces()
-            K._kick(s.v, self.f, self.inv_m, self.g, self.drag, half, s.active)
+            if self.fused:
+                K._forces_kick_half(s.x, s.v, s.r, s.m, self.inv2r, self.hstart, self.hnbr,
+                                    self.damp, self.reff, self.law, self.kn, self.ce,
+                                    self.estar, self.de, self.chunk, self._half_groups(),
+                                    self.hcap, self.wall_cand, self.cand_chunk, self.planes,
+                                    self.radii, self.inv_m, self.g, self.drag, half, s.active,
+                                    self.f, self.maxov)
+            else:
+                self.compute_forces()
+                K._kick(s.v, self.f, self.inv_m, self.g, self.drag, half, s.active)
             if self.friction:
                 K._kick_rot(s.w, self.tq, self.inv_I, half, s.active)
             s.step += 1

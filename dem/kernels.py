@@ -442,23 +442,82 @@ def _pair_forces_half(x, v, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar, 
 
 
 @njit(**NJIT)
+def _finish_chunk(c, x, v, r, m, chunk, cand, cand_chunk, planes, radii, law, kn, ce, estar, de,
+                  inv_m, g, drag, half_dt, active, f, maxov):
+    """Chunk c's pair forces are final: its wall forces, then its second half-kick."""
+    for q in range(cand_chunk[c], cand_chunk[c + 1]):
+        _wall_one(_U(cand[q]), x, v, r, m, planes, radii, law, kn, ce, estar, de, f, maxov)
+    for ii in range(chunk[c], chunk[c + 1]):
+        i = _U(ii)
+        if active[i]:
+            _kick_one(i, v, f, inv_m, g, drag, half_dt)
+
+
+@njit(**NJIT_PARALLEL)
+def _forces_kick_half(x, v, r, m, inv2r, hstart, hnbr, damp, reff, law, kn, ce, estar, de,
+                      chunk, groups, cap, cand, cand_chunk, planes, radii, inv_m, g, drag,
+                      half_dt, active, f, maxov):
+    """The second half of a frictionless velocity-Verlet step without cohesion in one parallel
+    region: _pair_forces_half, _wall_forces_frictionless and _kick, with the same arithmetic
+    in the same order (bit-identical results), but each chunk's walls and kick are done as
+    soon as its forces are final, while its particles are in cache.
+
+    Chunk c (odd) is written by its own rows and by chunk c-1's (even phase): once a task has
+    done c in the odd phase, c and c+1 are final (c+1 is even: its own rows ran in the even
+    phase, and only c writes into it), and no task of the odd phase reads them any more
+    (rows read their own layer and the next). Chunk 0 is final after the even phase.
+    cand: wall candidates (sorted), cand_chunk (L+1,): their boundaries at the chunk
+    boundaries."""
+    n = x.shape[0]
+    for i in prange(n):
+        f[i, 0] = 0.0
+        f[i, 1] = 0.0
+        f[i, 2] = 0.0
+        maxov[i] = 0.0
+    n_chunks = chunk.shape[0] - 1
+    n_tasks = groups.shape[1] - 1
+    for phase in range(2):
+        for t in prange(n_tasks):
+            buf = np.empty(max(cap, 1), np.uint64)
+            for k in range(groups[phase, t], groups[phase, t + 1]):
+                c = 2 * k + phase
+                _half_rows(x, v, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar, f, maxov,
+                           chunk[c], chunk[c + 1], buf)
+                if phase == 1:
+                    if c == 1:
+                        _finish_chunk(0, x, v, r, m, chunk, cand, cand_chunk, planes, radii,
+                                      law, kn, ce, estar, de, inv_m, g, drag, half_dt, active,
+                                      f, maxov)
+                    for e in range(c, min(c + 2, n_chunks)):
+                        _finish_chunk(e, x, v, r, m, chunk, cand, cand_chunk, planes, radii,
+                                      law, kn, ce, estar, de, inv_m, g, drag, half_dt, active,
+                                      f, maxov)
+    if n_chunks == 1:  # no odd chunk
+        _finish_chunk(0, x, v, r, m, chunk, cand, cand_chunk, planes, radii, law, kn, ce, estar,
+                      de, inv_m, g, drag, half_dt, active, f, maxov)
+
+
+@njit(**NJIT)
 def _tangential(vc0, vc1, vc2, n0, n1, n2, s0, s1, s2, fn, kt, eta_t, mu, dt):
     """Cundall-Strack spring (s0, s1, s2) [m]: returns the tangential force on i [N] and the
     updated spring, (ft0, ft1, ft2, s0, s1, s2). Scalars in and out (no array views: they
-    cost more than the arithmetic)."""
+    cost more than the arithmetic). One square root per rescaling (the chain of square roots
+    and divisions is what a contact waits for): the friction kernel 7.58 -> 7.07 ms on the
+    paper bed against the two-root form, same results to 2e-16. (Selects instead of the two
+    branches were slower: 7.8 ms.)"""
     vcn = vc0 * n0 + vc1 * n1 + vc2 * n2
     vt0 = vc0 - vcn * n0
     vt1 = vc1 - vcn * n1
     vt2 = vc2 - vcn * n2
     # keep the spring in the current tangent plane, at its length
-    old = math.sqrt(s0 * s0 + s1 * s1 + s2 * s2)
+    old2 = s0 * s0 + s1 * s1 + s2 * s2
     sn = s0 * n0 + s1 * n1 + s2 * n2
     s0 -= sn * n0
     s1 -= sn * n1
     s2 -= sn * n2
-    new = math.sqrt(s0 * s0 + s1 * s1 + s2 * s2)
-    if new > 0.0:
-        q = old / new
+    new2 = s0 * s0 + s1 * s1 + s2 * s2
+    if new2 > 0.0:
+        q = math.sqrt(old2 / new2)
         s0 *= q
         s1 *= q
         s2 *= q
@@ -468,27 +527,30 @@ def _tangential(vc0, vc1, vc2, n0, n1, n2, s0, s1, s2, fn, kt, eta_t, mu, dt):
     ft0 = -kt * s0 - eta_t * vt0
     ft1 = -kt * s1 - eta_t * vt1
     ft2 = -kt * s2 - eta_t * vt2
-    ftm = math.sqrt(ft0 * ft0 + ft1 * ft1 + ft2 * ft2)
+    # Coulomb: |F_t| <= mu |F_n|; sliding, the spring holds the Coulomb force
+    ftm2 = ft0 * ft0 + ft1 * ft1 + ft2 * ft2
     lim = mu * abs(fn)
-    if ftm > lim:
-        if ftm > 0.0:
-            q = lim / ftm
-            ft0 *= q
-            ft1 *= q
-            ft2 *= q
-        # sliding: the spring holds the Coulomb force
-        s0 = -ft0 / kt
-        s1 = -ft1 / kt
-        s2 = -ft2 / kt
+    if ftm2 > lim * lim:
+        q = lim / math.sqrt(ftm2)
+        ft0 *= q
+        ft1 *= q
+        ft2 *= q
+        ik = -1.0 / kt
+        s0 = ft0 * ik
+        s1 = ft1 * ik
+        s2 = ft2 * ik
     return ft0, ft1, ft2, s0, s1, s2
 
 
 @njit(**NJIT)
 def _half_rows_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar, kt_ratio,
-                        mu, dt, hist, f, tq, maxov, i0, i1, buf):
+                        mu, dt, hist, valid, f, tq, maxov, i0, i1, buf):
     """Rows i0..i1-1 of the half list with Cundall-Strack friction (the pair terms of
     _pair_forces_friction, computed once: j gets -F and the torque l_j (n x F_t), n from i to
-    j). Springs of entries out of contact are reset to zero. hist: (Mh, 3), i relative to j."""
+    j). hist: (Mh, 3), i relative to j, holds an entry's spring where valid[p] (uint8) is 1;
+    an entry out of contact becomes invalid (its spring is zero), so that the springs of the
+    many entries out of contact are neither read nor written (a reset pass over all of them
+    cost a fifth of the kernel's time)."""
     for ii in range(i0, i1):
         i = _U(ii)
         xi0 = x[i, 0]
@@ -503,10 +565,7 @@ def _half_rows_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, es
             d2 = x[j, 2] - xi2
             rs = ri + r[j]
             touch = (d0 * d0 + d1 * d1 + d2 * d2) < rs * rs
-            keep = 1.0 if touch else 0.0
-            hist[p, 0] *= keep
-            hist[p, 1] *= keep
-            hist[p, 2] *= keep
+            valid[p] &= np.uint8(touch)
             buf[c] = p
             c += _U(touch)
         f0 = 0.0
@@ -532,9 +591,17 @@ def _half_rows_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, es
             vc0 = v[i, 0] - v[j, 0] + (a1 * n2 - a2 * n1)
             vc1 = v[i, 1] - v[j, 1] + (a2 * n0 - a0 * n2)
             vc2 = v[i, 2] - v[j, 2] + (a0 * n1 - a1 * n0)
-            ft0, ft1, ft2, s0, s1, s2 = _tangential(vc0, vc1, vc2, n0, n1, n2, hist[p, 0],
-                                                    hist[p, 1], hist[p, 2], fn, kt_ratio * s_n,
-                                                    eta_t, mu, dt)
+            if valid[p]:
+                h0 = hist[p, 0]
+                h1 = hist[p, 1]
+                h2 = hist[p, 2]
+            else:  # a new contact
+                h0 = 0.0
+                h1 = 0.0
+                h2 = 0.0
+                valid[p] = 1
+            ft0, ft1, ft2, s0, s1, s2 = _tangential(vc0, vc1, vc2, n0, n1, n2, h0, h1, h2, fn,
+                                                    kt_ratio * s_n, eta_t, mu, dt)
             hist[p, 0] = s0
             hist[p, 1] = s1
             hist[p, 2] = s2
@@ -570,9 +637,11 @@ def _half_rows_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, es
 
 @njit(**NJIT_PARALLEL)
 def _pair_forces_half_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar,
-                               kt_ratio, mu, dt, chunk, groups, cap, hist, f, tq, maxov):
+                               kt_ratio, mu, dt, chunk, groups, cap, hist, valid, f, tq,
+                               maxov):
     """Normal and Cundall-Strack forces and torques from the half list (chunks and groups as
-    in _pair_forces_half); f, tq and maxov are overwritten, hist (Mh, 3) updated."""
+    in _pair_forces_half); f, tq and maxov are overwritten, hist (Mh, 3) and valid (Mh,)
+    updated (see _half_rows_friction)."""
     n = x.shape[0]
     for i in prange(n):
         for c in range(3):
@@ -586,8 +655,8 @@ def _pair_forces_half_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law,
             for k in range(groups[phase, t], groups[phase, t + 1]):
                 c = 2 * k + phase
                 _half_rows_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn,
-                                    estar, kt_ratio, mu, dt, hist, f, tq, maxov, chunk[c],
-                                    chunk[c + 1], buf)
+                                    estar, kt_ratio, mu, dt, hist, valid, f, tq, maxov,
+                                    chunk[c], chunk[c + 1], buf)
 
 
 @njit(**NJIT_PARALLEL)
@@ -772,27 +841,32 @@ def _wall_contact(x0, x1, x2, ri, planes, k, radii):
     return ri - (R - rho), x0 / rho, x1 / rho, 0.0
 
 
+@njit(**NJIT)
+def _wall_one(i, x, v, r, m, planes, radii, law, kn, ce, estar, de, f, maxov):
+    """Add the frictionless wall contact forces of particle i (the particle's own law, R* =
+    r_i, m* = m_i) to f[i]; the overlap to maxov[i]."""
+    nw = planes.shape[0] + radii.shape[0]
+    for k in range(nw):
+        delta, n0, n1, n2 = _wall_contact(x[i, 0], x[i, 1], x[i, 2], r[i], planes, k, radii)
+        if delta <= 0.0:
+            continue
+        vn = -(v[i, 0] * n0 + v[i, 1] * n1 + v[i, 2] * n2)
+        fn = _normal_force(law, delta, vn, m[i], r[i], kn, ce, estar, de)
+        f[i, 0] -= fn * n0
+        f[i, 1] -= fn * n1
+        f[i, 2] -= fn * n2
+        ov = delta / (2.0 * r[i])
+        if ov > maxov[i]:
+            maxov[i] = ov
+
+
 @njit(**NJIT_PARALLEL)
 def _wall_forces_frictionless(x, v, r, m, cand, planes, radii, law, kn, ce, estar, de, f,
                               maxov):
-    """Add wall contact forces (the particles' own law, R* = r_i, m* = m_i) for the
-    candidates ``cand`` (particles within the skin of a wall at the last rebuild)."""
-    nw = planes.shape[0] + radii.shape[0]
+    """Add wall contact forces for the candidates ``cand`` (particles within the skin of a
+    wall at the last rebuild)."""
     for q in prange(cand.shape[0]):
-        i = _U(cand[q])
-        for k in range(nw):
-            delta, n0, n1, n2 = _wall_contact(x[i, 0], x[i, 1], x[i, 2], r[i], planes, k,
-                                            radii)
-            if delta <= 0.0:
-                continue
-            vn = -(v[i, 0] * n0 + v[i, 1] * n1 + v[i, 2] * n2)
-            fn = _normal_force(law, delta, vn, m[i], r[i], kn, ce, estar, de)
-            f[i, 0] -= fn * n0
-            f[i, 1] -= fn * n1
-            f[i, 2] -= fn * n2
-            ov = delta / (2.0 * r[i])
-            if ov > maxov[i]:
-                maxov[i] = ov
+        _wall_one(_U(cand[q]), x, v, r, m, planes, radii, law, kn, ce, estar, de, f, maxov)
 
 
 @njit(**NJIT_PARALLEL)
@@ -841,15 +915,19 @@ def _wall_forces_friction(x, v, w, r, m, cand, planes, radii, law, kn, ce, estar
 
 
 # ---------------------------------------------------------------------------- integration
+@njit(**NJIT)
+def _kick_one(i, v, f, inv_m, g, drag, half_dt):
+    for c in range(3):
+        v[i, c] += half_dt * ((f[i, c] - drag * v[i, c]) * inv_m[i] + g[c])
+
+
 @njit(**NJIT_PARALLEL)
 def _kick(v, f, inv_m, g, drag, half_dt, active):
     """v += half_dt (f / m + g - drag v / m)."""
     for ii in prange(v.shape[0]):
         i = _U(ii)
-        if not active[i]:
-            continue
-        for c in range(3):
-            v[i, c] += half_dt * ((f[i, c] - drag * v[i, c]) * inv_m[i] + g[c])
+        if active[i]:
+            _kick_one(i, v, f, inv_m, g, drag, half_dt)
 
 
 @njit(**NJIT_PARALLEL)

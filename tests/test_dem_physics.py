@@ -393,6 +393,39 @@ def test_results_do_not_depend_on_the_thread_count(rng, fric):
     np.testing.assert_array_equal(out[0], out[1])
 
 
+def test_fused_step_equals_the_separate_kernels(rng):
+    """Frictionless: _forces_kick_half (pair forces, walls and the second half-kick chunk by
+    chunk) gives the same bits as _pair_forces_half + _wall_forces_frictionless + _kick, on
+    1 and 2 threads, through rebuilds and with particles pressed on both walls."""
+    import numba
+
+    x, v = _cluster(rng, 343)
+    x[:, :2] -= x[:, :2].mean(0)
+    rho = np.hypot(x[:, 0], x[:, 1])
+    radius = rho.max() + 0.49 * D  # the outermost sphere overlaps the cylinder by 1 % of d
+    floor = x[:, 2].min() - 0.49 * D
+    walls = [{"type": "plane", "point_m": [0, 0, floor], "normal": [0, 0, 1]},
+             {"type": "cylinder", "radius_m": radius}]
+    out = {}
+    for fused in (True, False):
+        for threads in (1, 2):
+            sc = scene(e=0.8, dtf=0.02, g=(0, 0, -9.81), walls=walls)
+            sim = Simulation(sc, State.new(x.copy(), np.full(343, D / 2), np.full(343, M),
+                                           v=v.copy()), threads=threads)
+            assert sim.fused and "fused" in sim.effects_plan()
+            assert len(sim.wall_cand) > 0 and len(sim.chunk) > 4
+            sim.fused = fused
+            sim.run(500)
+            assert sim.n_rebuilds > 1
+            o = np.argsort(sim.state.ids)
+            out[fused, threads] = (sim.state.x[o], sim.state.v[o], sim.f[o])
+    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    ref = out[False, 1]
+    for key, got in out.items():
+        for a, b in zip(ref, got, strict=True):
+            np.testing.assert_array_equal(a, b, err_msg=str(key))
+
+
 def test_frictionless_scene_never_calls_tangential_or_capillary_code(monkeypatch, rng):
     def boom(*a, **k):
         raise AssertionError("undeclared effect ran")
