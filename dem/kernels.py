@@ -354,6 +354,40 @@ def _pair_geometry(x, j, xi0, xi1, xi2, ri, r):
 
 
 @njit(**NJIT)
+def _collect(x, r, hstart, hnbr, i, xi0, xi1, xi2, ri, extra, buf, geo):
+    """The entries p of half-list row i (unsigned) with |x_j - x_i| < r_i + r_j + extra
+    [m], collected without a branch (a mispredicted branch per entry costs more than the
+    test): p in buf[:c], (x_j - x_i, r_i + r_j) in geo[:c] (so the force loop does not
+    gather x_j again: 5 % of the pair kernel). Returns c."""
+    c = _U(0)
+    for p in range(_U(hstart[i]), _U(hstart[i + _U(1)])):
+        j = _U(hnbr[p])
+        d0 = x[j, 0] - xi0
+        d1 = x[j, 1] - xi1
+        d2 = x[j, 2] - xi2
+        rs = ri + r[j]
+        reach = rs + extra
+        buf[c] = p
+        geo[c, 0] = d0
+        geo[c, 1] = d1
+        geo[c, 2] = d2
+        geo[c, 3] = rs
+        c += _U((d0 * d0 + d1 * d1 + d2 * d2) < reach * reach)
+    return c
+
+
+@njit(**NJIT)
+def _geo_normal(geo, k):
+    """(delta, n0, n1, n2) [m], [-] of the k-th collected entry (as _pair_geometry)."""
+    d0 = geo[k, 0]
+    d1 = geo[k, 1]
+    d2 = geo[k, 2]
+    dist = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    inv = 1.0 / dist
+    return geo[k, 3] - dist, d0 * inv, d1 * inv, d2 * inv
+
+
+@njit(**NJIT)
 def _half_normal(law, kn, estar, damp, reff, delta, vn):
     """Normal force [N] with the per-pair constants of _half_list, and (R* delta)^(1/4)
     (hertz; 1 for hooke), which the tangential damping needs: (fn, sq, q4) with sq = sqrt(R*
@@ -367,25 +401,17 @@ def _half_normal(law, kn, estar, damp, reff, delta, vn):
 
 @njit(**NJIT)
 def _half_rows(x, v, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar, f, maxov, i0, i1,
-               buf):
-    """Rows i0..i1-1 of the half list: first the entries in contact are collected without a
-    branch (a mispredicted branch per entry costs more than the test), then each force is
-    added to i and, with the opposite sign, to j. buf: uint64 scratch of at least the longest row."""
+               buf, geo):
+    """Rows i0..i1-1 of the half list: first the entries in contact are collected
+    (_collect), then each force is added to i and, with the opposite sign, to j. buf (uint64)
+    and geo (., 4): scratch of at least the longest row."""
     for ii in range(i0, i1):
         i = _U(ii)
         xi0 = x[i, 0]
         xi1 = x[i, 1]
         xi2 = x[i, 2]
         ri = r[i]
-        c = _U(0)
-        for p in range(_U(hstart[i]), _U(hstart[ii + 1])):
-            j = _U(hnbr[p])
-            d0 = x[j, 0] - xi0
-            d1 = x[j, 1] - xi1
-            d2 = x[j, 2] - xi2
-            rs = ri + r[j]
-            buf[c] = p
-            c += _U((d0 * d0 + d1 * d1 + d2 * d2) < rs * rs)
+        c = _collect(x, r, hstart, hnbr, i, xi0, xi1, xi2, ri, 0.0, buf, geo)
         vi0 = v[i, 0]
         vi1 = v[i, 1]
         vi2 = v[i, 2]
@@ -396,7 +422,7 @@ def _half_rows(x, v, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar, f, maxo
         for k in range(c):
             p = buf[k]
             j = _U(hnbr[p])
-            delta, n0, n1, n2 = _pair_geometry(x, j, xi0, xi1, xi2, ri, r)
+            delta, n0, n1, n2 = _geo_normal(geo, k)
             vn = (v[j, 0] - vi0) * n0 + (v[j, 1] - vi1) * n1 + (v[j, 2] - vi2) * n2
             fn, _, _ = _half_normal(law, kn, estar, damp[p], reff[p], delta, vn)
             a0 = fn * n0
@@ -435,10 +461,11 @@ def _pair_forces_half(x, v, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar, 
     for phase in range(2):
         for t in prange(n_tasks):
             buf = np.empty(max(cap, 1), np.uint64)
+            geo = np.empty((max(cap, 1), 4))
             for k in range(groups[phase, t], groups[phase, t + 1]):
                 c = 2 * k + phase
                 _half_rows(x, v, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar, f, maxov,
-                           chunk[c], chunk[c + 1], buf)
+                           chunk[c], chunk[c + 1], buf, geo)
 
 
 @njit(**NJIT)
@@ -479,10 +506,11 @@ def _forces_kick_half(x, v, r, m, inv2r, hstart, hnbr, damp, reff, law, kn, ce, 
     for phase in range(2):
         for t in prange(n_tasks):
             buf = np.empty(max(cap, 1), np.uint64)
+            geo = np.empty((max(cap, 1), 4))
             for k in range(groups[phase, t], groups[phase, t + 1]):
                 c = 2 * k + phase
                 _half_rows(x, v, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar, f, maxov,
-                           chunk[c], chunk[c + 1], buf)
+                           chunk[c], chunk[c + 1], buf, geo)
                 if phase == 1:
                     if c == 1:
                         _finish_chunk(0, x, v, r, m, chunk, cand, cand_chunk, planes, radii,
@@ -544,13 +572,13 @@ def _tangential(vc0, vc1, vc2, n0, n1, n2, s0, s1, s2, fn, kt, eta_t, mu, dt):
 
 @njit(**NJIT)
 def _half_rows_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar, kt_ratio,
-                        mu, dt, hist, valid, f, tq, maxov, i0, i1, buf):
+                        mu, dt, hist, valid, f, tq, maxov, i0, i1, buf, geo):
     """Rows i0..i1-1 of the half list with Cundall-Strack friction (the pair terms of
     _pair_forces_friction, computed once: j gets -F and the torque l_j (n x F_t), n from i to
     j). hist: (Mh, 3), i relative to j, holds an entry's spring where valid[p] (uint8) is 1;
     an entry out of contact becomes invalid (its spring is zero), so that the springs of the
     many entries out of contact are neither read nor written (a reset pass over all of them
-    cost a fifth of the kernel's time)."""
+    cost a fifth of the kernel's time). buf, geo: scratch as in _half_rows."""
     for ii in range(i0, i1):
         i = _U(ii)
         xi0 = x[i, 0]
@@ -567,6 +595,10 @@ def _half_rows_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, es
             touch = (d0 * d0 + d1 * d1 + d2 * d2) < rs * rs
             valid[p] &= np.uint8(touch)
             buf[c] = p
+            geo[c, 0] = d0
+            geo[c, 1] = d1
+            geo[c, 2] = d2
+            geo[c, 3] = rs
             c += _U(touch)
         f0 = 0.0
         f1 = 0.0
@@ -578,7 +610,7 @@ def _half_rows_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, es
         for k in range(c):
             p = buf[k]
             j = _U(hnbr[p])
-            delta, n0, n1, n2 = _pair_geometry(x, j, xi0, xi1, xi2, ri, r)
+            delta, n0, n1, n2 = _geo_normal(geo, k)
             vn = (v[j, 0] - v[i, 0]) * n0 + (v[j, 1] - v[i, 1]) * n1 + (v[j, 2] - v[i, 2]) * n2
             fn, sq, q4 = _half_normal(law, kn, estar, damp[p], reff[p], delta, vn)
             s_n = kn if law == 0 else 2.0 * estar * sq  # tangent stiffness S_n [N/m]
@@ -652,11 +684,12 @@ def _pair_forces_half_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law,
     for phase in range(2):
         for t in prange(n_tasks):
             buf = np.empty(max(cap, 1), np.uint64)
+            geo = np.empty((max(cap, 1), 4))
             for k in range(groups[phase, t], groups[phase, t + 1]):
                 c = 2 * k + phase
                 _half_rows_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn,
                                     estar, kt_ratio, mu, dt, hist, valid, f, tq, maxov,
-                                    chunk[c], chunk[c + 1], buf)
+                                    chunk[c], chunk[c + 1], buf, geo)
 
 
 @njit(**NJIT_PARALLEL)
@@ -760,34 +793,27 @@ def _capillary_forces(x, r, start, nbr, gamma, cos_theta, volume, rupture, f):
 
 
 @njit(**NJIT)
-def _half_rows_capillary(x, r, hstart, hnbr, gamma, cos_theta, volume, rupture, f, i0, i1, buf):
+def _half_rows_capillary(x, r, hstart, hnbr, gamma, cos_theta, volume, rupture, f, i0, i1, buf,
+                         geo):
     """Rows i0..i1-1 of the half list: liquid-bridge forces (as _capillary_forces), each pair
-    once; the bridged entries are collected without a branch first."""
+    once; the bridged entries are collected first (_collect; buf, geo as in _half_rows)."""
     for ii in range(i0, i1):
         i = _U(ii)
         xi0 = x[i, 0]
         xi1 = x[i, 1]
         xi2 = x[i, 2]
         ri = r[i]
-        c = _U(0)
-        for p in range(_U(hstart[i]), _U(hstart[ii + 1])):
-            j = _U(hnbr[p])
-            d0 = x[j, 0] - xi0
-            d1 = x[j, 1] - xi1
-            d2 = x[j, 2] - xi2
-            reach = ri + r[j] + rupture
-            buf[c] = j
-            c += _U((d0 * d0 + d1 * d1 + d2 * d2) < reach * reach)
+        c = _collect(x, r, hstart, hnbr, i, xi0, xi1, xi2, ri, rupture, buf, geo)
         f0 = 0.0
         f1 = 0.0
         f2 = 0.0
         for k in range(c):
-            j = buf[k]
-            d0 = x[j, 0] - xi0
-            d1 = x[j, 1] - xi1
-            d2 = x[j, 2] - xi2
+            j = _U(hnbr[buf[k]])
+            d0 = geo[k, 0]
+            d1 = geo[k, 1]
+            d2 = geo[k, 2]
             dist = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-            rs = ri + r[j]
+            rs = geo[k, 3]
             R = 2.0 * ri * r[j] / rs
             S = max(dist - rs, 0.0) * math.sqrt(R / volume)
             fc = 2.0 * math.pi * R * gamma * cos_theta / (1.0 + 2.1 * S + 10.0 * S * S)
@@ -815,10 +841,11 @@ def _capillary_forces_half(x, r, hstart, hnbr, gamma, cos_theta, volume, rupture
     for phase in range(2):
         for t in prange(n_tasks):
             buf = np.empty(max(cap, 1), np.uint64)
+            geo = np.empty((max(cap, 1), 4))
             for k in range(groups[phase, t], groups[phase, t + 1]):
                 c = 2 * k + phase
                 _half_rows_capillary(x, r, hstart, hnbr, gamma, cos_theta, volume, rupture, f,
-                                     chunk[c], chunk[c + 1], buf)
+                                     chunk[c], chunk[c + 1], buf, geo)
 
 
 # ---------------------------------------------------------------------------- walls
