@@ -13,6 +13,7 @@ domain top leave through the open top and are counted.
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import time
@@ -230,6 +231,22 @@ class Probes:
     snapshots: list = field(default_factory=list)
 
 
+def _cell_offsets(ncell, major: int) -> np.ndarray:
+    """The 9 offsets (dx, dy, dz) of the neighbour-cell strips (kernels._build_neighbors: 0
+    along the minor axis, the one varying fastest in kernels._cell_index) in increasing order
+    of linear cell index (axis ``major`` slowest)."""
+    n = [int(c) for c in ncell]
+    if major == 2:
+        stride, minor = (1, n[0], n[0] * n[1]), 0
+    elif major == 1:
+        stride, minor = (1, n[0] * n[2], n[0]), 0
+    else:
+        stride, minor = (n[1] * n[2], 1, n[1]), 1
+    off = [o for o in itertools.product((-1, 0, 1), repeat=3) if o[minor] == 0]
+    off.sort(key=lambda o: o[0] * stride[0] + o[1] * stride[1] + o[2] * stride[2])
+    return np.array(off, np.int64)
+
+
 class Simulation:
     """A scene, its state and the kernels its effects need.
 
@@ -327,6 +344,7 @@ class Simulation:
             self.hist_w = np.zeros((n, self.n_walls, 3))
         self.n_rebuilds = 0
         self.row_cap = getattr(self, "row_cap", 48)
+        self._table = np.empty((0, 0), np.int64)  # the list build's scratch, kept
         self.perm = np.arange(n)  # current index -> index in the state as given
         if x_ref is not None:
             x_ref = np.asarray(x_ref, float)
@@ -392,9 +410,16 @@ class Simulation:
                 pos = s.x if at is None else np.ascontiguousarray(at[order])
             ci = np.arange(len(ci), dtype=np.int64)
             act = s.active
+        # rows sorted by id where the full-list kernels or the springs' carrying over need it;
+        # otherwise by memory index, as the cells are visited (what the half list wants)
+        sort_ids = not self.half or self.friction
+        offsets = _cell_offsets(ncell, major)
         while True:
+            if self._table.shape != (s.n, self.row_cap + 1):
+                self._table = np.empty((s.n, self.row_cap + 1), np.int64)
             start, nbr, over = K._build_neighbors(pos, s.r, s.ids, act, lo, cell, ncell, major,
-                                                  cs, ci, self.reach, self.row_cap)
+                                                  offsets, cs, ci, self.reach, self._table,
+                                                  sort_ids)
             if over <= self.row_cap:
                 break
             self.row_cap = int(over) + 16

@@ -84,20 +84,29 @@ def _build_cells(x, active, lo, cell, ncell, major):
 
 
 @njit(**NJIT_PARALLEL)
-def _build_neighbors(x, r, ids, active, lo, cell, ncell, major, cell_start, cell_items, reach,
-                     cap):
-    """Full neighbour list: j in row i when |x_i - x_j| < r_i + r_j + reach, each row sorted
-    by the neighbours' ids (so that the order of summation does not depend on the order of
-    the particles in memory).
+def _build_neighbors(x, r, ids, active, lo, cell, ncell, major, offsets, cell_start, cell_items,
+                     reach, table, sort_ids):
+    """Full neighbour list: j in row i when |x_i - x_j| < r_i + r_j + reach.
 
-    One pass into a (N, cap) scratch table, then compacted to CSR. Returns (start, nbr,
-    overflow); overflow > 0 means some row had more than ``cap`` entries (call again with a
-    larger cap)."""
+    The neighbour cells are visited as 9 strips of three cells along the minor axis (the one
+    varying fastest in _cell_index: a strip is one contiguous range of cell_items; 27
+    separate cells of ~2 particles each cost 1.6x the time, in loop overhead), the strips at
+    ``offsets`` (9, 3; 0 along the minor axis). With the engine's order (increasing linear
+    cell index) and particles sorted by cell, a row comes out sorted by memory index.
+    ``sort_ids``: sort each row by the neighbours' ids instead (for the full-list kernels,
+    whose order of summation must not depend on the order in memory, and for carrying
+    tangential springs over, which merges rows by id).
+
+    One pass into the (N, cap + 1) scratch ``table`` (kept by the caller: a fresh one per
+    rebuild cost page faults), then compacted to CSR. Returns (start, nbr, overflow);
+    overflow > 0 means some row had more than ``cap`` entries (call again, wider)."""
     n = x.shape[0]
-    table = np.empty((n, cap), np.int64)
+    cap = table.shape[1] - 1  # the last column takes the writes past a full row
+    minor = 1 if major == 0 else 0  # the axis varying fastest in _cell_index
     counts = np.zeros(n + 1, np.int64)
     over = np.zeros(n, np.int64)
-    for i in prange(n):
+    for ii in prange(n):
+        i = _U(ii)
         if not active[i]:
             continue
         cx, cy, cz = _cell_of(x[i, 0], x[i, 1], x[i, 2], lo, cell, ncell)
@@ -105,44 +114,42 @@ def _build_neighbors(x, r, ids, active, lo, cell, ncell, major, cell_start, cell
         xi0 = x[i, 0]
         xi1 = x[i, 1]
         xi2 = x[i, 2]
-        for dz in range(-1, 2):
-            z = cz + dz
-            if z < 0 or z >= ncell[2]:
+        for o in range(offsets.shape[0]):
+            xx = cx + offsets[o, 0]
+            y = cy + offsets[o, 1]
+            z = cz + offsets[o, 2]
+            if (xx < 0 or xx >= ncell[0] or y < 0 or y >= ncell[1] or z < 0
+                    or z >= ncell[2]):
                 continue
-            for dy in range(-1, 2):
-                y = cy + dy
-                if y < 0 or y >= ncell[1]:
-                    continue
-                for dx in range(-1, 2):
-                    xx = cx + dx
-                    if xx < 0 or xx >= ncell[0]:
-                        continue
-                    c = _cell_index(xx, y, z, ncell, major)
-                    for k in range(cell_start[c], cell_start[c + 1]):
-                        j = cell_items[k]
-                        if j == i:
-                            continue
-                        cut = r[i] + r[j] + reach
-                        d0 = x[j, 0] - xi0
-                        d1 = x[j, 1] - xi1
-                        d2 = x[j, 2] - xi2
-                        if d0 * d0 + d1 * d1 + d2 * d2 < cut * cut:
-                            if c_n < cap:
-                                table[i, c_n] = j
-                            c_n += 1
+            # the strip of three cells along the minor axis (contiguous in cell order)
+            if minor == 0:
+                c0 = _cell_index(max(xx - 1, 0), y, z, ncell, major)
+                c1 = _cell_index(min(xx + 1, ncell[0] - 1), y, z, ncell, major) + 1
+            else:
+                c0 = _cell_index(xx, max(y - 1, 0), z, ncell, major)
+                c1 = _cell_index(xx, min(y + 1, ncell[1] - 1), z, ncell, major) + 1
+            for k in range(_U(cell_start[c0]), _U(cell_start[c1])):
+                j = _U(cell_items[k])
+                cut = r[i] + r[j] + reach
+                d0 = x[j, 0] - xi0
+                d1 = x[j, 1] - xi1
+                d2 = x[j, 2] - xi2
+                # without a branch: written at the next free place, kept if it is a neighbour
+                table[i, min(c_n, cap)] = j
+                c_n += (d0 * d0 + d1 * d1 + d2 * d2 < cut * cut) & (j != i)
         if c_n > cap:
             over[i] = c_n
             c_n = cap
-        # insertion sort of the row by id (short rows; no allocation)
-        for a in range(1, c_n):
-            item = table[i, a]
-            key = ids[item]
-            b = a - 1
-            while b >= 0 and ids[table[i, b]] > key:
-                table[i, b + 1] = table[i, b]
-                b -= 1
-            table[i, b + 1] = item
-        counts[i + 1] = c_n
+        if sort_ids:  # insertion sort of the row by id (short rows; no allocation)
+            for a in range(1, c_n):
+                item = table[i, a]
+                key = ids[item]
+                b = a - 1
+                while b >= 0 and ids[table[i, b]] > key:
+                    table[i, b + 1] = table[i, b]
+                    b -= 1
+                table[i, b + 1] = item
+        counts[ii + 1] = c_n
     for i in range(n):
         counts[i + 1] += counts[i]
     nbr = np.empty(counts[n], np.int64)

@@ -393,6 +393,27 @@ def test_results_do_not_depend_on_the_thread_count(rng, fric):
     np.testing.assert_array_equal(out[0], out[1])
 
 
+@pytest.mark.parametrize("fric", [None, {"mu_pp": 0.4, "mu_pw": 0.4}], ids=["half", "friction"])
+def test_neighbour_rows_past_the_scratch_width_are_rebuilt_wider(rng, fric):
+    """A row longer than the list build's scratch is detected and the build repeated wider:
+    the same list as with ample room, every pair within the cutoff present once per row."""
+    x, v = _cluster(rng, 343)
+    sc = scene(e=0.8, dtf=0.02, friction=fric)
+    sim = Simulation(sc, State.new(x, np.full(343, D / 2), np.full(343, M), v=v))
+    start, nbr = sim.start.copy(), sim.nbr.copy()
+    sim.row_cap = 2
+    sim.rebuild()
+    assert sim.row_cap > 2 and int(np.diff(sim.start).max()) > 2
+    np.testing.assert_array_equal(sim.start, start)
+    np.testing.assert_array_equal(sim.nbr, nbr)
+    xs, cut = sim.state.x, 2 * (D / 2) + sim.reach
+    d = np.linalg.norm(xs[:, None] - xs[None], axis=-1)
+    expect = (d < cut) & ~np.eye(len(xs), dtype=bool)
+    got = np.zeros_like(expect)
+    got[np.repeat(np.arange(len(xs)), np.diff(sim.start)), sim.nbr] = True
+    np.testing.assert_array_equal(got, expect)
+
+
 def test_fused_step_equals_the_separate_kernels(rng):
     """Frictionless: _forces_kick_half (pair forces, walls and the second half-kick chunk by
     chunk) gives the same bits as _pair_forces_half + _wall_forces_frictionless + _kick, on
