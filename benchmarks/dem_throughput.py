@@ -108,39 +108,49 @@ def impact_start(bed: Path, count: int, name: str, threads: int = 1):
     return sc, sim, pos, zs
 
 
-def time_case(bed: Path, count: int, name: str, threads: int, steps: int) -> dict:
+def time_case(bed: Path, count: int, name: str, threads: int, steps: int, repeats: int) -> dict:
     z = np.load(bed)
     _, sim, pos, zs = impact_start(bed, count, name, threads)
-    # WARMUP steps (compiles, and the projectile enters the bed), then the timed steps with the
-    # scene's probes, if any
+    # WARMUP steps (compiles, and the projectile enters the bed), then `repeats` timed blocks
+    # of `steps` steps with the scene's probes, if any; the best block is the figure (a
+    # second tenant on the machine only ever slows a block down), the median is kept too
     run_with_probes(sim, WARMUP, pos[:2], zs)
     n0 = sim.n_rebuilds
-    info, _ = run_with_probes(sim, steps, pos[:2], zs)
-    wall = info["wall_s"]
+    walls = [run_with_probes(sim, steps, pos[:2], zs)[0]["wall_s"] for _ in range(repeats)]
     n = sim.state.n
-    return {"case": name, "threads": threads, "particles": n, "steps": steps, "wall_s": wall,
-            "particle_steps_per_s": n * steps / wall, "rebuilds": sim.n_rebuilds - n0,
+    return {"case": name, "threads": threads, "particles": n, "steps": steps,
+            "wall_s": min(walls), "wall_s_blocks": walls,
+            "particle_steps_per_s": n * steps / min(walls),
+            "particle_steps_per_s_median": n * steps / float(np.median(walls)),
+            "rebuilds_per_block": (sim.n_rebuilds - n0) / repeats,
             "entries_per_particle": float(np.mean(np.diff(sim.start))), "bed_file": bed.name,
             "bed_particles": int(len(z["r"]))}
 
 
-def time_lammps(bed: Path, count: int, name: str, ranks: int, steps: int, work: Path) -> dict:
-    """The same case in LAMMPS (dem.lammps): same bed, projectile, dt, skin, warm-up, steps."""
+def time_lammps(bed: Path, count: int, name: str, ranks: int, steps: int, repeats: int,
+                work: Path) -> dict:
+    """The same case in LAMMPS (dem.lammps): same bed, projectile, dt, skin, warm-up, and the
+    same timed blocks (its best and median, as ours)."""
     sc, sim, _, _ = impact_start(bed, count, name)
     s = sim.state
     a = s.active
     inp = lammps.write_lammps(sc, s.x[a], s.v[a], s.r[a], s.m[a], work / name, sim.dt, sim.skin,
-                              WARMUP, steps)
+                              WARMUP, steps, after=(f"run {steps}",) * (repeats - 1))
     res = lammps.run_lammps(inp, ranks)
-    return {"case": name, "ranks": ranks, "particles": res["atoms"], "steps": res["steps"],
-            "wall_s": res["wall_s"], "particle_steps_per_s": res["particle_steps_per_s"],
+    walls = [t["wall_s"] for t in res["loops"][1:]]
+    atoms = res["atoms"]
+    return {"case": name, "ranks": ranks, "particles": atoms, "steps": res["steps"],
+            "wall_s": min(walls), "wall_s_blocks": walls,
+            "particle_steps_per_s": atoms * steps / min(walls),
+            "particle_steps_per_s_median": atoms * steps / float(np.median(walls)),
             "lammps": res["lammps_version"]}
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--count", type=int, default=32768)
-    ap.add_argument("--steps", type=int, default=2000)
+    ap.add_argument("--steps", type=int, default=2000, help="steps per timed block")
+    ap.add_argument("--repeats", type=int, default=3, help="timed blocks per case")
     ap.add_argument("--cases", default=",".join(CASES))
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "benchmarks")
     ap.add_argument("--no-lammps", action="store_true", help="skip the LAMMPS runs")
@@ -157,10 +167,12 @@ def main(argv=None):
     rows = []
     for name in a.cases.split(","):
         for threads in (1, 2):
-            r = time_case(bed, a.count, name, threads, a.steps)
+            r = time_case(bed, a.count, name, threads, a.steps, a.repeats)
             rows.append(r)
             print(f"{name:26s} {threads} thread(s): {r['particle_steps_per_s'] / 1e6:6.2f} M "
-                  f"particle-steps/s ({r['wall_s']:.2f} s, {r['rebuilds']} rebuilds, "
+                  f"particle-steps/s (best of {a.repeats} blocks; median "
+                  f"{r['particle_steps_per_s_median'] / 1e6:.2f}; {r['wall_s']:.2f} s, "
+                  f"{r['rebuilds_per_block']:.1f} rebuilds per block, "
                   f"{r['entries_per_particle']:.1f} list entries per particle)")
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
     lmp_rows = []
@@ -171,7 +183,7 @@ def main(argv=None):
                     continue  # no capillary bridge in LAMMPS' GRANULAR package; our probes
                     # have no LAMMPS counterpart here (the hooke row is that scene without them)
                 for ranks in (1, 2):
-                    r = time_lammps(bed, a.count, name, ranks, a.steps, Path(tmp))
+                    r = time_lammps(bed, a.count, name, ranks, a.steps, a.repeats, Path(tmp))
                     lmp_rows.append(r)
                     ours = next(o for o in rows if o["case"] == name and o["threads"] == ranks)
                     ours["lammps_measured_per_s"] = r["particle_steps_per_s"]
@@ -179,7 +191,8 @@ def main(argv=None):
                         r["particle_steps_per_s"]
                     print(f"LAMMPS {name:19s} {ranks} rank(s): "
                           f"{r['particle_steps_per_s'] / 1e6:6.2f} M particle-steps/s "
-                          f"({r['wall_s']:.2f} s); ours/LAMMPS = "
+                          f"(best of {a.repeats}; median "
+                          f"{r['particle_steps_per_s_median'] / 1e6:.2f}); ours/LAMMPS = "
                           f"{ours['ratio_to_lammps_measured']:.2f}")
     elif not a.no_lammps:
         print("LAMMPS not run: no lmp executable (pip install -e '.[bench]')")
@@ -192,7 +205,8 @@ def main(argv=None):
             r["ratio_to_lammps_reference_mid"] = r["particle_steps_per_s"] / (0.5 * sum(ref))
     out = {"dem": __version__, "numba": numba.__version__, "python": platform.python_version(),
            "machine": platform.machine(), "cores": numba.config.NUMBA_NUM_THREADS,
-           "dt_s": 3e-7, "warmup_steps": WARMUP, "rows": rows, "lammps_rows": lmp_rows,
+           "dt_s": 3e-7, "warmup_steps": WARMUP, "repeats": a.repeats, "rows": rows,
+           "lammps_rows": lmp_rows,
            "lammps_reference_note": "lammps_reference_per_s: from shared/DEM_NOTES.md (same "
            "scene, 'this kind of machine'), not rerun; lammps_rows / lammps_measured_per_s: "
            "run here, in this benchmark, on the same bed (dem.lammps)"}
@@ -221,8 +235,9 @@ def _html(out: dict, folder: Path):
     for r in out["rows"]:
         lr = lmp.get((r["case"], r["threads"]))
         ref = r.get("lammps_reference_per_s")
+        med = r.get("particle_steps_per_s_median")
         cells = [r["case"], r["threads"], f"{r['particle_steps_per_s'] / 1e6:.2f}",
-                 f"{r['relative_to_bare_hooke']:.2f}",
+                 f"{med / 1e6:.2f}" if med else "-", f"{r['relative_to_bare_hooke']:.2f}",
                  f"{lr['particle_steps_per_s'] / 1e6:.2f}" if lr else "-",
                  f"{r['ratio_to_lammps_measured']:.2f}" if lr else "-",
                  f"{ref[0] / 1e6:.1f}-{ref[1] / 1e6:.1f}" if ref else "-"]
@@ -232,14 +247,16 @@ def _html(out: dict, folder: Path):
 <style>body{{font-family:sans-serif;max-width:1000px;margin:2em auto}}img{{width:100%}}
 td,th{{padding:3px 8px;text-align:right}}</style></head><body>
 <h1>DEM throughput: the paper's bed, impact phase</h1>
-<p>{out['rows'][0]['particles']} spheres, dt = {out['dt_s']:g} s, {out['rows'][0]['steps']} timed
-steps after {out.get('warmup_steps', 200)} warm-up steps; dem {out['dem']}, numba {out['numba']},
+<p>{out['rows'][0]['particles']} spheres, dt = {out['dt_s']:g} s; after
+{out.get('warmup_steps', 200)} warm-up steps, {out.get('repeats', 1)} timed blocks of
+{out['rows'][0]['steps']} steps each: the best block is the figure (another tenant on the
+machine only slows a block down), the median beside it; dem {out['dem']}, numba {out['numba']},
 {out['cores']} cores. LAMMPS ({ver}) on the same bed, projectile, contact law, walls, skin and
 steps (dem/lammps.py), 1 and 2 MPI ranks, in the same run of
 <code>python benchmarks/dem_throughput.py</code>.</p>
 <img src="data:image/png;base64,{img}">
 <table border=1 style="border-collapse:collapse"><tr><th>case</th><th>threads / ranks</th>
-<th>dem [M particle-steps/s]</th><th>dem / bare hooke</th><th>LAMMPS here [M/s]</th>
+<th>dem [M particle-steps/s]</th><th>dem, median block</th><th>dem / bare hooke</th><th>LAMMPS here [M/s]</th>
 <th>dem / LAMMPS</th><th>LAMMPS quoted in DEM_NOTES [M/s]</th></tr>{body}</table>
 <p>No LAMMPS row for cohesion (no capillary bridge in its GRANULAR package) nor for our probes.
 </p></body></html>"""
