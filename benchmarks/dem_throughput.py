@@ -108,50 +108,104 @@ def impact_start(bed: Path, count: int, name: str, threads: int = 1):
     return sc, sim, pos, zs
 
 
-def time_case(bed: Path, count: int, name: str, threads: int, steps: int, repeats: int) -> dict:
-    z = np.load(bed)
+def time_case(bed: Path, count: int, name: str, threads: int, steps: int,
+              warmup: int = WARMUP) -> dict:
+    """One timed run from the start: the case's scene on the bed with the projectile,
+    ``warmup`` steps (compiles, and the projectile enters the bed), then ``steps`` timed steps
+    with the scene's probes, if any."""
     _, sim, pos, zs = impact_start(bed, count, name, threads)
-    # WARMUP steps (compiles, and the projectile enters the bed), then `repeats` timed blocks
-    # of `steps` steps with the scene's probes, if any; the best block is the figure (a
-    # second tenant on the machine only ever slows a block down), the median is kept too
-    run_with_probes(sim, WARMUP, pos[:2], zs)
+    if warmup:
+        run_with_probes(sim, warmup, pos[:2], zs)
     n0 = sim.n_rebuilds
-    walls = [run_with_probes(sim, steps, pos[:2], zs)[0]["wall_s"] for _ in range(repeats)]
-    n = sim.state.n
-    return {"case": name, "threads": threads, "particles": n, "steps": steps,
-            "wall_s": min(walls), "wall_s_blocks": walls,
-            "particle_steps_per_s": n * steps / min(walls),
-            "particle_steps_per_s_median": n * steps / float(np.median(walls)),
-            "rebuilds_per_block": (sim.n_rebuilds - n0) / repeats,
-            "entries_per_particle": float(np.mean(np.diff(sim.start))), "bed_file": bed.name,
-            "bed_particles": int(len(z["r"]))}
+    wall = run_with_probes(sim, steps, pos[:2], zs)[0]["wall_s"]
+    return {"wall_s": wall, "particles": sim.state.n, "rebuilds": sim.n_rebuilds - n0,
+            "entries_per_particle": float(np.mean(np.diff(sim.start)))}
 
 
-def time_lammps(bed: Path, count: int, name: str, ranks: int, steps: int, repeats: int,
-                work: Path) -> dict:
-    """The same case in LAMMPS (dem.lammps): same bed, projectile, dt, skin, warm-up, and the
-    same timed blocks (its best and median, as ours)."""
+def time_lammps(bed: Path, count: int, name: str, ranks: int, steps: int, work: Path,
+                warmup: int = WARMUP) -> dict:
+    """The same run in LAMMPS (dem.lammps): same bed, projectile, dt, skin, warm-up, steps."""
     sc, sim, _, _ = impact_start(bed, count, name)
     s = sim.state
     a = s.active
     inp = lammps.write_lammps(sc, s.x[a], s.v[a], s.r[a], s.m[a], work / name, sim.dt, sim.skin,
-                              WARMUP, steps, after=(f"run {steps}",) * (repeats - 1))
+                              warmup, steps)
     res = lammps.run_lammps(inp, ranks)
-    walls = [t["wall_s"] for t in res["loops"][1:]]
-    atoms = res["atoms"]
-    return {"case": name, "ranks": ranks, "particles": atoms, "steps": res["steps"],
-            "wall_s": min(walls), "wall_s_blocks": walls,
-            "particle_steps_per_s": atoms * steps / min(walls),
-            "particle_steps_per_s_median": atoms * steps / float(np.median(walls)),
-            "lammps": res["lammps_version"]}
+    return {"wall_s": res["wall_s"], "particles": res["atoms"], "lammps": res["lammps_version"]}
+
+
+def _summary(name, steps, runs) -> dict:
+    """Best and median of repeated runs of the same work. Runs repeat from the same start
+    because the work changes along an impact (on the paper bed the contacts fall from ~76k
+    to ~4k within 2000 steps as the wave shakes the bed loose): consecutive blocks would time
+    different work. The best is the figure (another tenant on this machine only ever slows a
+    run down); 1 and 2 threads (ranks) alternate, so that a slow spell hits both."""
+    walls = [r["wall_s"] for r in runs]
+    return {"case": name, "particles": runs[0]["particles"], "steps": steps,
+            "wall_s": min(walls), "wall_s_repeats": walls,
+            "particle_steps_per_s": runs[0]["particles"] * steps / min(walls),
+            "particle_steps_per_s_median": runs[0]["particles"] * steps / float(np.median(walls)),
+            **{k: runs[0][k] for k in ("rebuilds", "entries_per_particle", "lammps")
+               if k in runs[0]}}
+
+
+def _section(bed: Path, a, cases, steps: int, warmup: int, run_lmp: bool):
+    """Ours on 1 and 2 threads for each case, then LAMMPS on 1 and 2 ranks where it has the
+    case, each ``a.repeats`` times, 1 and 2 alternating; returns (rows, lammps_rows), ours
+    with the ratio to LAMMPS."""
+    rows, lmp_rows = [], []
+    for name in cases:
+        runs = {1: [], 2: []}
+        for _ in range(a.repeats):
+            for threads in (1, 2):
+                runs[threads].append(time_case(bed, a.count, name, threads, steps, warmup))
+        for threads in (1, 2):
+            r = {**_summary(name, steps, runs[threads]), "threads": threads}
+            rows.append(r)
+            print(f"{name:26s} {threads} thread(s): {r['particle_steps_per_s'] / 1e6:6.2f} M "
+                  f"particle-steps/s (best of {a.repeats}; median "
+                  f"{r['particle_steps_per_s_median'] / 1e6:.2f}; {r['wall_s']:.2f} s, "
+                  f"{r['rebuilds']} rebuilds, "
+                  f"{r['entries_per_particle']:.1f} list entries per particle)")
+    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    if not run_lmp:
+        return rows, lmp_rows
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in cases:
+            if "cohesion" in name or "probes" in name:
+                continue  # no capillary bridge in LAMMPS' GRANULAR package; our probes
+                # have no LAMMPS counterpart here (the hooke row is that scene without them)
+            runs = {1: [], 2: []}
+            for _ in range(a.repeats):
+                for ranks in (1, 2):
+                    runs[ranks].append(time_lammps(bed, a.count, name, ranks, steps, Path(tmp),
+                                                   warmup))
+            for ranks in (1, 2):
+                r = {**_summary(name, steps, runs[ranks]), "ranks": ranks}
+                lmp_rows.append(r)
+                ours = next(o for o in rows if o["case"] == name and o["threads"] == ranks)
+                ours["lammps_measured_per_s"] = r["particle_steps_per_s"]
+                ours["ratio_to_lammps_measured"] = ours["particle_steps_per_s"] / \
+                    r["particle_steps_per_s"]
+                print(f"LAMMPS {name:19s} {ranks} rank(s): "
+                      f"{r['particle_steps_per_s'] / 1e6:6.2f} M particle-steps/s "
+                      f"(best of {a.repeats}; median "
+                      f"{r['particle_steps_per_s_median'] / 1e6:.2f}); ours/LAMMPS = "
+                      f"{ours['ratio_to_lammps_measured']:.2f}")
+    return rows, lmp_rows
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--count", type=int, default=32768)
-    ap.add_argument("--steps", type=int, default=2000, help="steps per timed block")
-    ap.add_argument("--repeats", type=int, default=3, help="timed blocks per case")
+    ap.add_argument("--steps", type=int, default=2000, help="timed steps per repeat")
+    ap.add_argument("--repeats", type=int, default=3,
+                    help="repeats of each case from the same start (best and median)")
     ap.add_argument("--cases", default=",".join(CASES))
+    ap.add_argument("--window-steps", type=int, default=5000,
+                    help="also time the whole impact window from the projectile's start, as "
+                         "the paper preset runs it (5000 steps = 1.5 ms at dt = 3e-7 s); 0: skip")
+    ap.add_argument("--window-cases", default="hooke,hertz")
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "benchmarks")
     ap.add_argument("--no-lammps", action="store_true", help="skip the LAMMPS runs")
     ap.add_argument("--render-only", action="store_true",
@@ -159,46 +213,28 @@ def main(argv=None):
     a = ap.parse_args(argv)
     if a.render_only:
         out = json.loads((a.out / "dem_throughput.json").read_text())
-        _plot(out["rows"], out.get("lammps_rows", []), a.out / "dem_throughput.png")
+        _plot_out(out, a.out)
         _html(out, a.out)
         print(f"written: {a.out / 'dem_throughput.html'}")
         return
     bed = make_bed(a.count, ROOT / "benchmarks" / ".cache")
-    rows = []
-    for name in a.cases.split(","):
-        for threads in (1, 2):
-            r = time_case(bed, a.count, name, threads, a.steps, a.repeats)
-            rows.append(r)
-            print(f"{name:26s} {threads} thread(s): {r['particle_steps_per_s'] / 1e6:6.2f} M "
-                  f"particle-steps/s (best of {a.repeats} blocks; median "
-                  f"{r['particle_steps_per_s_median'] / 1e6:.2f}; {r['wall_s']:.2f} s, "
-                  f"{r['rebuilds_per_block']:.1f} rebuilds per block, "
-                  f"{r['entries_per_particle']:.1f} list entries per particle)")
-    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
-    lmp_rows = []
-    if not a.no_lammps and lammps.find_lmp():
-        with tempfile.TemporaryDirectory() as tmp:
-            for name in a.cases.split(","):
-                if "cohesion" in name or "probes" in name:
-                    continue  # no capillary bridge in LAMMPS' GRANULAR package; our probes
-                    # have no LAMMPS counterpart here (the hooke row is that scene without them)
-                for ranks in (1, 2):
-                    r = time_lammps(bed, a.count, name, ranks, a.steps, a.repeats, Path(tmp))
-                    lmp_rows.append(r)
-                    ours = next(o for o in rows if o["case"] == name and o["threads"] == ranks)
-                    ours["lammps_measured_per_s"] = r["particle_steps_per_s"]
-                    ours["ratio_to_lammps_measured"] = ours["particle_steps_per_s"] / \
-                        r["particle_steps_per_s"]
-                    print(f"LAMMPS {name:19s} {ranks} rank(s): "
-                          f"{r['particle_steps_per_s'] / 1e6:6.2f} M particle-steps/s "
-                          f"(best of {a.repeats}; median "
-                          f"{r['particle_steps_per_s_median'] / 1e6:.2f}); ours/LAMMPS = "
-                          f"{ours['ratio_to_lammps_measured']:.2f}")
-    elif not a.no_lammps:
+    run_lmp = not a.no_lammps and lammps.find_lmp() is not None
+    if not a.no_lammps and not run_lmp:
         print("LAMMPS not run: no lmp executable (pip install -e '.[bench]')")
+    print(f"-- impact phase: {WARMUP} warm-up steps, then {a.steps} timed")
+    rows, lmp_rows = _section(bed, a, a.cases.split(","), a.steps, WARMUP, run_lmp)
+    win_rows, win_lmp = [], []
+    if a.window_steps:
+        print(f"-- whole impact window: {a.window_steps} steps from the projectile's start")
+        win_rows, win_lmp = _section(bed, a, a.window_cases.split(","), a.window_steps, 0,
+                                     run_lmp)
     bare = {r["threads"]: r["particle_steps_per_s"] for r in rows if r["case"] == "hooke"}
     for r in rows:
+        r["phase"] = "impact"
         r["relative_to_bare_hooke"] = r["particle_steps_per_s"] / bare.get(r["threads"], np.nan)
+    for r in win_rows:
+        r["phase"] = "window"
+    for r in rows + win_rows:
         ref = LAMMPS_REFERENCE.get(f"{r['case']}_{r['threads']}")
         r["lammps_reference_per_s"] = ref
         if ref:
@@ -206,7 +242,8 @@ def main(argv=None):
     out = {"dem": __version__, "numba": numba.__version__, "python": platform.python_version(),
            "machine": platform.machine(), "cores": numba.config.NUMBA_NUM_THREADS,
            "dt_s": 3e-7, "warmup_steps": WARMUP, "repeats": a.repeats, "rows": rows,
-           "lammps_rows": lmp_rows,
+           "lammps_rows": lmp_rows, "window_steps": a.window_steps, "window_rows": win_rows,
+           "window_lammps_rows": win_lmp,
            "lammps_reference_note": "lammps_reference_per_s: from shared/DEM_NOTES.md (same "
            "scene, 'this kind of machine'), not rerun; lammps_rows / lammps_measured_per_s: "
            "run here, in this benchmark, on the same bed (dem.lammps)"}
@@ -215,62 +252,85 @@ def main(argv=None):
     import csv
 
     with open(a.out / "dem_throughput.csv", "w", newline="") as fh:
-        keys = list(dict.fromkeys(k for r in rows for k in r if k != "lammps_reference_per_s"))
-        w = csv.DictWriter(fh, fieldnames=keys)
+        keys = list(dict.fromkeys(k for r in rows + win_rows for k in r
+                                  if k not in ("lammps_reference_per_s", "wall_s_repeats")))
+        w = csv.DictWriter(fh, fieldnames=keys, extrasaction="ignore")
         w.writeheader()
-        for r in rows:
+        for r in rows + win_rows:
             w.writerow({k: v for k, v in r.items() if k != "lammps_reference_per_s"})
-    _plot(rows, lmp_rows, a.out / "dem_throughput.png")
+    _plot_out(out, a.out)
     _html(out, a.out)
     print(f"written: {a.out / 'dem_throughput.json'}, {a.out / 'dem_throughput.html'}")
 
 
+def _plot_out(out: dict, folder: Path):
+    w = out.get("window_steps") or 0
+    _plot(out["rows"], out.get("lammps_rows", []), folder / "dem_throughput.png",
+          out.get("window_rows", []), out.get("window_lammps_rows", []), w * out["dt_s"] * 1e3)
+
+
+def _table(rows, lmp_rows, bare: bool) -> str:
+    """One HTML table: ours (best, median), LAMMPS measured here, the ratio, the quoted figure."""
+    lmp = {(r["case"], r["ranks"]): r for r in lmp_rows}
+    head = ["case", "threads / ranks", "dem [M particle-steps/s]", "dem, median repeat"] + \
+        (["dem / bare hooke"] if bare else []) + \
+        ["LAMMPS here [M/s]", "dem / LAMMPS", "LAMMPS quoted in DEM_NOTES [M/s]"]
+    body = ""
+    for r in rows:
+        lr = lmp.get((r["case"], r["threads"]))
+        ref = LAMMPS_REFERENCE.get(f"{r['case']}_{r['threads']}")
+        med = r.get("particle_steps_per_s_median")
+        cells = [r["case"], r["threads"], f"{r['particle_steps_per_s'] / 1e6:.2f}",
+                 f"{med / 1e6:.2f}" if med else "-"]
+        if bare:
+            cells.append(f"{r['relative_to_bare_hooke']:.2f}")
+        cells += [f"{lr['particle_steps_per_s'] / 1e6:.2f}" if lr else "-",
+                  f"{r['ratio_to_lammps_measured']:.2f}" if lr else "-",
+                  f"{ref[0] / 1e6:.1f}-{ref[1] / 1e6:.1f}" if ref else "-"]
+        body += "<tr>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>"
+    return ('<table border=1 style="border-collapse:collapse"><tr>'
+            + "".join(f"<th>{h}</th>" for h in head) + f"</tr>{body}</table>")
+
+
 def _html(out: dict, folder: Path):
-    """The table and the bar chart as one page (reports/benchmarks/dem_throughput.html)."""
+    """The tables and the bar charts as one page (reports/benchmarks/dem_throughput.html)."""
     import base64
 
     img = base64.b64encode((folder / "dem_throughput.png").read_bytes()).decode()
-    lmp = {(r["case"], r["ranks"]): r for r in out.get("lammps_rows", [])}
-    body = ""
-    for r in out["rows"]:
-        lr = lmp.get((r["case"], r["threads"]))
-        ref = r.get("lammps_reference_per_s")
-        med = r.get("particle_steps_per_s_median")
-        cells = [r["case"], r["threads"], f"{r['particle_steps_per_s'] / 1e6:.2f}",
-                 f"{med / 1e6:.2f}" if med else "-", f"{r['relative_to_bare_hooke']:.2f}",
-                 f"{lr['particle_steps_per_s'] / 1e6:.2f}" if lr else "-",
-                 f"{r['ratio_to_lammps_measured']:.2f}" if lr else "-",
-                 f"{ref[0] / 1e6:.1f}-{ref[1] / 1e6:.1f}" if ref else "-"]
-        body += "<tr>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>"
-    ver = next(iter(lmp.values()))["lammps"] if lmp else "not run"
+    lmp_all = out.get("lammps_rows", []) + out.get("window_lammps_rows", [])
+    ver = lmp_all[0]["lammps"] if lmp_all else "not run"
+    window = ""
+    if out.get("window_rows"):
+        win_ms = out["window_steps"] * out["dt_s"] * 1e3
+        window = f"""<h2>The whole impact window ({out['window_steps']} steps, {win_ms:.3g} ms)</h2>
+<p>From the projectile's start 0.05 d above the surface, as the paper preset runs each impact
+(no warm-up: the kernels were compiled by the runs above). This averages the dense phase above
+and the loose phase after it, where far fewer pairs touch.</p>
+{_table(out['window_rows'], out.get('window_lammps_rows', []), bare=False)}"""
     html = f"""<!doctype html><html><head><meta charset="utf-8"><title>DEM throughput</title>
 <style>body{{font-family:sans-serif;max-width:1000px;margin:2em auto}}img{{width:100%}}
 td,th{{padding:3px 8px;text-align:right}}</style></head><body>
 <h1>DEM throughput: the paper's bed, impact phase</h1>
 <p>{out['rows'][0]['particles']} spheres, dt = {out['dt_s']:g} s; after
-{out.get('warmup_steps', 200)} warm-up steps, {out.get('repeats', 1)} timed blocks of
-{out['rows'][0]['steps']} steps each: the best block is the figure (another tenant on the
-machine only slows a block down), the median beside it; dem {out['dem']}, numba {out['numba']},
+{out.get('warmup_steps', 200)} warm-up steps, {out['rows'][0]['steps']} timed steps, repeated
+{out.get('repeats', 1)} times from the same start (the work changes along an impact: on this
+bed the contacts fall from ~76k to ~4k within 2000 steps as the wave shakes the bed loose); the
+best repeat is the figure (another tenant on the machine only slows a run down), the median
+beside it; dem {out['dem']}, numba {out['numba']},
 {out['cores']} cores. LAMMPS ({ver}) on the same bed, projectile, contact law, walls, skin and
 steps (dem/lammps.py), 1 and 2 MPI ranks, in the same run of
-<code>python benchmarks/dem_throughput.py</code>.</p>
+<code>python benchmarks/dem_throughput.py</code>, repeated as ours.</p>
 <img src="data:image/png;base64,{img}">
-<table border=1 style="border-collapse:collapse"><tr><th>case</th><th>threads / ranks</th>
-<th>dem [M particle-steps/s]</th><th>dem, median block</th><th>dem / bare hooke</th><th>LAMMPS here [M/s]</th>
-<th>dem / LAMMPS</th><th>LAMMPS quoted in DEM_NOTES [M/s]</th></tr>{body}</table>
+<h2>Impact phase (the dense part: steps {out.get('warmup_steps', 200)} to
+{out.get('warmup_steps', 200) + out['rows'][0]['steps']} after the start)</h2>
+{_table(out['rows'], out.get('lammps_rows', []), bare=True)}
 <p>No LAMMPS row for cohesion (no capillary bridge in its GRANULAR package) nor for our probes.
-</p></body></html>"""
+</p>{window}</body></html>"""
     (folder / "dem_throughput.html").write_text(html)
 
 
-def _plot(rows, lmp_rows, path):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+def _bars(ax, rows, lmp_rows, title):
     cases = list(dict.fromkeys(r["case"] for r in rows))
-    fig, ax = plt.subplots(figsize=(9, 4.2))
     series = [("dem", 1), ("dem", 2)] + ([("LAMMPS", 1), ("LAMMPS", 2)] if lmp_rows else [])
     w = 0.8 / len(series)
     colors = {("dem", 1): "C0", ("dem", 2): "C1", ("LAMMPS", 1): "0.55", ("LAMMPS", 2): "0.3"}
@@ -288,9 +348,24 @@ def _plot(rows, lmp_rows, path):
             ax.plot([xk - w / 2, xk + w / 2], [(lo + hi) / 2e6] * 2, "k--", lw=1)
     ax.set_xticks(range(len(cases)), cases, rotation=20, fontsize=8)
     ax.set_ylabel("M particle-steps / s")
-    ax.set_title("Impact phase, 32,768-sphere bed (dashed: LAMMPS figures quoted in DEM_NOTES)",
-                 fontsize=10)
-    ax.legend()
+    ax.set_title(title, fontsize=10)
+
+
+def _plot(rows, lmp_rows, path, win_rows=(), win_lmp=(), window_ms=None):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if win_rows:
+        fig, (ax, ax2) = plt.subplots(1, 2, figsize=(12, 4.4),
+                                      gridspec_kw={"width_ratios": [3, 1]}, sharey=True)
+        _bars(ax2, list(win_rows), list(win_lmp), f"Whole {window_ms:.3g} ms impact window")
+    else:
+        fig, ax = plt.subplots(figsize=(9, 4.2))
+    _bars(ax, rows, lmp_rows, f"Impact phase, {rows[0]['particles'] - 1:,}-sphere bed (dashed: "
+          "LAMMPS figures quoted in DEM_NOTES)")
+    ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=130)
 
