@@ -365,7 +365,7 @@ def _plot(rows, lmp_rows, path, win_rows=(), win_lmp=(), window_ms=None):
         fig, ax = plt.subplots(figsize=(9, 4.2))
     _bars(ax, rows, lmp_rows, f"Impact phase, {rows[0]['particles'] - 1:,}-sphere bed (dashed: "
           "LAMMPS figures quoted in DEM_NOTES)")
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper right")
     fig.tight_layout()
     fig.savefig(path, dpi=130)
 
