@@ -13,7 +13,7 @@ Sections:
   against the paper run (20 d);
 - DEM stiffness (``--dem-stiffness-run PAPER_RUN``): largest overlap 0.5 %, 1 %, 2 % (the
   paper run), 5 % of d, against the stiffest;
-- DEM bed realisation (``--dem-bed-runs RUN RUN``): the same preset on two beds.
+- DEM bed realisation (``--dem-bed-runs RUN RUN [RUN ...]``): the same preset on several beds.
 
 Each question gets a log-log plot and a two-line reading, in reports/accuracy_cost/
 (index.html, *.png, accuracy_cost.json). The DEM sections take minutes to an hour; a section
@@ -348,8 +348,9 @@ def stiffness_section(paper_run: Path, overlaps=(0.005, 0.01, 0.05), n_imp: int 
 
 def beds_section(runs) -> dict:
     """Bed realisation: finished ``dem reproduce --preset paper`` runs of the same preset whose
-    beds differ only by the rounding of their pours (another engine version): the fitted numbers
-    of each, all impacts at the fit speed, with their 1-sigma errors."""
+    beds differ only by the rounding of their pours (other engine versions: another order of
+    summation): the fitted numbers of each, all impacts at the fit speed, with their 1-sigma
+    errors."""
     rows = []
     for run in runs:
         run = Path(run)
@@ -360,9 +361,13 @@ def beds_section(runs) -> dict:
                          "reproduce_wall_s": summ.get("wall_s", np.nan)})
     out = {"rows": rows}
     if len(rows) >= 2:
-        a, b = rows[0], rows[1]
-        out["sigmas"] = {q: float(abs(a[q] - b[q]) / np.hypot(a[f"{q}_err"], b[f"{q}_err"]))
+        # the largest difference between two beds, in sigmas of both fits; the scatter between
+        # beds (sample standard deviation) against the beds' mean fit error
+        out["sigmas"] = {q: max(float(abs(a[q] - b[q]) / np.hypot(a[f"{q}_err"], b[f"{q}_err"]))
+                                for k, a in enumerate(rows) for b in rows[k + 1:])
                          for q in QUANTITIES}
+        out["spread"] = {q: float(np.std([r[q] for r in rows], ddof=1)) for q in QUANTITIES}
+        out["mean_err"] = {q: float(np.mean([r[f"{q}_err"] for r in rows])) for q in QUANTITIES}
     return out
 
 
@@ -518,11 +523,18 @@ def _reading(res) -> dict:
     out = {}
     if res.get("beds") and res["beds"].get("sigmas"):
         b = res["beds"]
+        n = len(b["rows"])
+        sd = b.get("spread")
         parts = [f"{q} " + " / ".join(f"{r[q]:.3g} +/- {r[f'{q}_err']:.2g}" for r in b["rows"])
-                 + f" ({b['sigmas'][q]:.1f} sigma apart)" for q in QUANTITIES]
-        out["beds"] = ("Two beds of the same preset, all impacts of each: " + "; ".join(parts)
-                       + ". Where two beds differ by more than ~2 sigma, one bed's fit error "
-                       "understates the uncertainty: average over beds, not only over impacts.")
+                 + (f" (largest pair {b['sigmas'][q]:.1f} sigma apart" if n > 2 else
+                    f" ({b['sigmas'][q]:.1f} sigma apart")
+                 + (f"; scatter between beds {sd[q]:.2g} against a mean fit error "
+                    f"{b['mean_err'][q]:.2g})" if sd else ")") for q in QUANTITIES]
+        words = {2: "Two", 3: "Three", 4: "Four"}.get(n, str(n))
+        out["beds"] = (f"{words} beds of the same preset, all impacts of each: " + "; ".join(parts)
+                       + ". Where beds differ by more than ~2 sigma, or scatter more than one "
+                       "fit's error, one bed's fit error understates the uncertainty: average "
+                       "over beds, not only over impacts.")
     if res.get("size"):
         rows = res["size"]["rows"]
         bad = [r for r in rows if not r.get("fit_ok", True) or r["k_rel_diff"] > 0.5
