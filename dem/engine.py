@@ -395,8 +395,7 @@ class Simulation:
         ncell = np.maximum(1, np.minimum(((hi - lo) / cell).astype(np.int64), 256))
         # the axis with the most cells varies slowest in memory: the half list's chunks (one
         # layer of cells across it each) are then as many and as thin as the scene allows
-        major = int(np.argmax(ncell[::-1]))
-        major = 2 - major  # ties go to z
+        major = 2 - int(np.argmax(ncell[::-1]))  # ties go to z
         cs, ci = K._build_cells(pos, act, lo, cell, ncell, major)
         old_start = self.start
         old_nbr_ids = s.ids[self.nbr] if self.friction and len(self.nbr) else None

@@ -5,13 +5,15 @@ scene never calls the tangential kernels, a scene without cohesion never the cap
 
 Shapes: x, v, f, w (angular velocity), tq (torque): (N, 3) float64; r (radius), m (mass),
 inv_m, inv_I: (N,); active: (N,) bool (False once a particle left through the open top).
-The neighbour list is full (each pair in both rows) in CSR form, start (N+1,), nbr (M,), each
-row sorted by the neighbours' ids, so every particle's force is summed by one thread in a fixed
+The neighbour list is full (each pair in both rows) in CSR form, start (N+1,), nbr (M,). Where
+the full-list kernels use it (no reordering by cell) or springs are carried over, each row is
+sorted by the neighbours' ids, so every particle's force is summed by one thread in a fixed
 order: results of the full-list kernels do not depend on the thread count or on when the list
-was rebuilt. With particles sorted by cell (the engine's default) the contact, friction and
-capillary forces come from a half list derived from it (each pair once; see "half list" below),
-whose results do not depend on the thread count either; the full-list kernels are the
-fallback without reordering and the reference the half-list ones are tested against.
+was rebuilt; otherwise rows are in memory order. With particles sorted by cell (the engine's
+default) the contact, friction and capillary forces come from a half list derived from it
+(each pair once; see "half list" below), whose results do not depend on the thread count
+either; the full-list kernels are the fallback without reordering and the reference the
+half-list ones are tested against.
 Law codes: 0 hooke, 1 hertz (see :mod:`dem.contact` for the equations).
 """
 
