@@ -345,6 +345,7 @@ class Simulation:
         self.n_rebuilds = 0
         self.row_cap = getattr(self, "row_cap", 48)
         self._table = np.empty((0, 0), np.int64)  # the list build's scratch, kept
+        self.major = 2  # the axis varying slowest in the cell order (set at each rebuild)
         self.perm = np.arange(n)  # current index -> index in the state as given
         if x_ref is not None:
             x_ref = np.asarray(x_ref, float)
@@ -396,6 +397,7 @@ class Simulation:
         # the axis with the most cells varies slowest in memory: the half list's chunks (one
         # layer of cells across it each) are then as many and as thin as the scene allows
         major = 2 - int(np.argmax(ncell[::-1]))  # ties go to z
+        self.major = major
         cs, ci = K._build_cells(pos, act, lo, cell, ncell, major)
         old_start = self.start
         old_nbr_ids = s.ids[self.nbr] if self.friction and len(self.nbr) else None

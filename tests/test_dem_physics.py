@@ -376,16 +376,21 @@ def test_leaving_through_a_wall_is_an_error_and_the_open_top_counts():
         Simulation(sc2, st2, check_every=1, max_overlap=10).run(100)
 
 
+@pytest.mark.parametrize("shape", ["cube", "wide"])
 @pytest.mark.parametrize("fric", [None, {"mu_pp": 0.4, "mu_pw": 0.4}], ids=["half", "friction"])
-def test_results_do_not_depend_on_the_thread_count(rng, fric):
+def test_results_do_not_depend_on_the_thread_count(rng, fric, shape):
     import numba
 
     x, v = _cluster(rng, 343)  # 7 layers of cells: the half list's two phases both run
+    if shape == "wide":  # a flat slab: the layers run across x (the axis with most cells)
+        x = np.column_stack([x[:, 0] + 7 * D * (x[:, 2] // (2.5 * D)), x[:, 1],
+                             x[:, 2] % (2.5 * D)])
     out = []
     for threads in (1, 2):
         sc = scene(e=0.8, dtf=0.02, friction=fric)
         sim = Simulation(sc, State.new(x.copy(), np.full(343, D / 2), np.full(343, M),
                                        v=v.copy()), threads=threads)
+        assert sim.major == (0 if shape == "wide" else 2) and len(sim.chunk) > 4
         sim.run(500)
         assert sim.n_rebuilds > 1
         out.append(sim.state.x[np.argsort(sim.state.ids)].copy())
