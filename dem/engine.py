@@ -319,7 +319,7 @@ class Simulation:
         # each pair once (the half list) needs the memory order by cell (kernels: half list)
         self.half = self.reorder
         # frictionless, no cohesion: the pair forces, the walls and the second half-kick run
-        # as one parallel region (_forces_kick_half; same arithmetic, bit-identical results)
+        # as one parallel region (_pair_forces_half with finish; same arithmetic, same bits)
         self.fused = self.half and not self.friction and not self.cohesion
         self._alloc(x_ref)
 
@@ -370,7 +370,7 @@ class Simulation:
         out = {"kernels": plan, "law": self.scene.contact.law, "reach_m": self.reach,
                "gravity": bool(np.any(self.g)), "probes": sorted(self.scene.probes)}
         if self.fused:
-            out["fused"] = "_forces_kick_half: the pair, wall and second-kick kernels in one pass"
+            out["fused"] = "_pair_forces_half also runs the walls and the second kick, in one pass"
         return out
 
     def rebuild(self, at=None):
@@ -528,6 +528,16 @@ class Simulation:
                 near |= (R - rho) < lim
         return np.nonzero(near & act)[0]
 
+    def _pair_half(self, finish: bool, half_dt: float):
+        """Frictionless half-list forces; with ``finish``, also the walls and the second
+        half-kick of ``half_dt`` [s] in the same pass (kernels._pair_forces_half)."""
+        s = self.state
+        K._pair_forces_half(s.x, s.v, s.r, s.m, self.inv2r, self.hstart, self.hnbr, self.damp,
+                            self.reff, self.law, self.kn, self.ce, self.estar, self.de,
+                            self.chunk, self._half_groups(), self.hcap, self.f, self.maxov,
+                            finish, self.wall_cand, self.cand_chunk, self.planes, self.radii,
+                            self.inv_m, self.g, self.drag, half_dt, s.active)
+
     def compute_forces(self):
         s = self.state
         if self.friction:
@@ -550,10 +560,7 @@ class Simulation:
                                         self.dt, self.hist_w, self.f, self.tq, self.maxov)
         else:
             if self.half:
-                K._pair_forces_half(s.x, s.v, s.r, self.inv2r, self.hstart, self.hnbr,
-                                    self.damp, self.reff, self.law, self.kn, self.estar,
-                                    self.chunk, self._half_groups(), self.hcap, self.f,
-                                    self.maxov)
+                self._pair_half(False, 0.0)
             else:
                 K._pair_forces_frictionless(s.x, s.v, s.r, s.m, self.start, self.nbr, self.law,
                                             self.kn, self.ce, self.estar, self.de, self.f,
@@ -591,12 +598,7 @@ class Simulation:
                              self.x_ref, self.disp2) > half_skin2:
                 self.rebuild()
             if self.fused:
-                K._forces_kick_half(s.x, s.v, s.r, s.m, self.inv2r, self.hstart, self.hnbr,
-                                    self.damp, self.reff, self.law, self.kn, self.ce,
-                                    self.estar, self.de, self.chunk, self._half_groups(),
-                                    self.hcap, self.wall_cand, self.cand_chunk, self.planes,
-                                    self.radii, self.inv_m, self.g, self.drag, half, s.active,
-                                    self.f, self.maxov)
+                self._pair_half(True, half)
             else:
                 self.compute_forces()
                 K._kick(s.v, self.f, self.inv_m, self.g, self.drag, half, s.active)

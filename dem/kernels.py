@@ -452,31 +452,6 @@ def _half_rows(x, v, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar, f, maxo
         maxov[i] = mo
 
 
-@njit(**NJIT_PARALLEL)
-def _pair_forces_half(x, v, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar, chunk, groups,
-                      cap, f, maxov):
-    """Normal contact forces from the half list (see above): f and maxov are overwritten.
-
-    chunk (L+1,): row boundaries of the L cell layers; groups (2, T+1): for the even (0) and
-    odd (1) phase, which of that phase's chunks each of T tasks takes (any grouping gives the
-    same result; it only balances the work). inv2r = 1 / (2 r) [1/m]; cap: the longest row."""
-    n = x.shape[0]
-    for i in prange(n):
-        f[i, 0] = 0.0
-        f[i, 1] = 0.0
-        f[i, 2] = 0.0
-        maxov[i] = 0.0
-    n_tasks = groups.shape[1] - 1
-    for phase in range(2):
-        for t in prange(n_tasks):
-            buf = np.empty(max(cap, 1), np.uint64)
-            geo = np.empty((max(cap, 1), 4))
-            for k in range(groups[phase, t], groups[phase, t + 1]):
-                c = 2 * k + phase
-                _half_rows(x, v, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar, f, maxov,
-                           chunk[c], chunk[c + 1], buf, geo)
-
-
 @njit(**NJIT)
 def _finish_chunk(c, x, v, r, m, chunk, cand, cand_chunk, planes, radii, law, kn, ce, estar, de,
                   inv_m, g, drag, half_dt, active, f, maxov):
@@ -490,13 +465,20 @@ def _finish_chunk(c, x, v, r, m, chunk, cand, cand_chunk, planes, radii, law, kn
 
 
 @njit(**NJIT_PARALLEL)
-def _forces_kick_half(x, v, r, m, inv2r, hstart, hnbr, damp, reff, law, kn, ce, estar, de,
-                      chunk, groups, cap, cand, cand_chunk, planes, radii, inv_m, g, drag,
-                      half_dt, active, f, maxov):
-    """The second half of a frictionless velocity-Verlet step without cohesion in one parallel
-    region: _pair_forces_half, _wall_forces_frictionless and _kick, with the same arithmetic
-    in the same order (bit-identical results), but each chunk's walls and kick are done as
-    soon as its forces are final, while its particles are in cache.
+def _pair_forces_half(x, v, r, m, inv2r, hstart, hnbr, damp, reff, law, kn, ce, estar, de,
+                      chunk, groups, cap, f, maxov, finish, cand, cand_chunk, planes, radii,
+                      inv_m, g, drag, half_dt, active):
+    """Normal contact forces from the half list (see above): f and maxov are overwritten.
+
+    chunk (L+1,): row boundaries of the L cell layers; groups (2, T+1): for the even (0) and
+    odd (1) phase, which of that phase's chunks each of T tasks takes (any grouping gives the
+    same result; it only balances the work). inv2r = 1 / (2 r) [1/m]; cap: the longest row.
+
+    ``finish`` (frictionless, no cohesion: the rest of the velocity-Verlet step in the same
+    parallel region): also the wall forces and the second half-kick, chunk by chunk as soon as
+    a chunk's forces are final, while its particles are in cache; the same arithmetic in the
+    same order as _wall_forces_frictionless and _kick after this kernel (bit-identical). The
+    arguments after ``finish`` are used only with it.
 
     Chunk c (odd) is written by its own rows and by chunk c-1's (even phase): once a task has
     done c in the odd phase, c and c+1 are final (c+1 is even: its own rows ran in the even
@@ -520,7 +502,7 @@ def _forces_kick_half(x, v, r, m, inv2r, hstart, hnbr, damp, reff, law, kn, ce, 
                 c = 2 * k + phase
                 _half_rows(x, v, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar, f, maxov,
                            chunk[c], chunk[c + 1], buf, geo)
-                if phase == 1:
+                if finish and phase == 1:
                     if c == 1:
                         _finish_chunk(0, x, v, r, m, chunk, cand, cand_chunk, planes, radii,
                                       law, kn, ce, estar, de, inv_m, g, drag, half_dt, active,
@@ -529,7 +511,7 @@ def _forces_kick_half(x, v, r, m, inv2r, hstart, hnbr, damp, reff, law, kn, ce, 
                         _finish_chunk(e, x, v, r, m, chunk, cand, cand_chunk, planes, radii,
                                       law, kn, ce, estar, de, inv_m, g, drag, half_dt, active,
                                       f, maxov)
-    if n_chunks == 1:  # no odd chunk
+    if finish and n_chunks == 1:  # no odd chunk
         _finish_chunk(0, x, v, r, m, chunk, cand, cand_chunk, planes, radii, law, kn, ce, estar,
                       de, inv_m, g, drag, half_dt, active, f, maxov)
 

@@ -420,8 +420,8 @@ def test_neighbour_rows_past_the_scratch_width_are_rebuilt_wider(rng, fric):
 
 
 def test_fused_step_equals_the_separate_kernels(rng):
-    """Frictionless: _forces_kick_half (pair forces, walls and the second half-kick chunk by
-    chunk) gives the same bits as _pair_forces_half + _wall_forces_frictionless + _kick, on
+    """Frictionless: _pair_forces_half with finish (pair forces, walls and the second half-kick
+    chunk by chunk) gives the same bits as it without + _wall_forces_frictionless + _kick, on
     1 and 2 threads, through rebuilds and with particles pressed on both walls."""
     import numba
 
