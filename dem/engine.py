@@ -231,19 +231,14 @@ class Probes:
     snapshots: list = field(default_factory=list)
 
 
-def _cell_offsets(ncell, major: int) -> np.ndarray:
+def _cell_offsets(major: int) -> np.ndarray:
     """The 9 offsets (dx, dy, dz) of the neighbour-cell strips (kernels._build_neighbors: 0
-    along the minor axis, the one varying fastest in kernels._cell_index) in increasing order
-    of linear cell index (axis ``major`` slowest)."""
-    n = [int(c) for c in ncell]
-    if major == 2:
-        stride, minor = (1, n[0], n[0] * n[1]), 0
-    elif major == 1:
-        stride, minor = (1, n[0] * n[2], n[0]), 0
-    else:
-        stride, minor = (n[1] * n[2], 1, n[1]), 1
+    along the minor axis) in increasing order of linear cell index (kernels._cell_index, axis
+    ``major`` slowest; the order of the offsets is that on any grid, e.g. 3 x 3 x 3)."""
+    grid = np.array([3, 3, 3], np.int64)
+    minor = K._minor_axis(major)
     off = [o for o in itertools.product((-1, 0, 1), repeat=3) if o[minor] == 0]
-    off.sort(key=lambda o: o[0] * stride[0] + o[1] * stride[1] + o[2] * stride[2])
+    off.sort(key=lambda o: K._cell_index(o[0] + 1, o[1] + 1, o[2] + 1, grid, major))
     return np.array(off, np.int64)
 
 
@@ -414,7 +409,7 @@ class Simulation:
         # rows sorted by id where the full-list kernels or the springs' carrying over need it;
         # otherwise by memory index, as the cells are visited (what the half list wants)
         sort_ids = not self.half or self.friction
-        offsets = _cell_offsets(ncell, major)
+        offsets = _cell_offsets(major)
         while True:
             if self._table.shape != (s.n, self.row_cap + 1):
                 self._table = np.empty((s.n, self.row_cap + 1), np.int64)

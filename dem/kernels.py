@@ -58,6 +58,12 @@ def _cell_index(cx, cy, cz, ncell, major):
 
 
 @njit(**NJIT)
+def _minor_axis(major):
+    """The axis varying fastest in _cell_index."""
+    return 1 if major == 0 else 0
+
+
+@njit(**NJIT)
 def _build_cells(x, active, lo, cell, ncell, major):
     """Counting sort of particles into cells (linear index :func:`_cell_index`):
     (cell_start (C+1,), cell_items (n_active,))."""
@@ -104,7 +110,7 @@ def _build_neighbors(x, r, ids, active, lo, cell, ncell, major, offsets, cell_st
     overflow > 0 means some row had more than ``cap`` entries (call again, wider)."""
     n = x.shape[0]
     cap = table.shape[1] - 1  # the last column takes the writes past a full row
-    minor = 1 if major == 0 else 0  # the axis varying fastest in _cell_index
+    minor = _minor_axis(major)
     counts = np.zeros(n + 1, np.int64)
     over = np.zeros(n, np.int64)
     for ii in prange(n):
