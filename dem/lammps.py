@@ -164,8 +164,7 @@ def find_lmp() -> str | None:
 
 def run_lammps(in_path, ranks: int = 1, timeout: float = 1800.0) -> dict:
     """Run an input written by :func:`write_lammps` on ``ranks`` MPI ranks (one OpenMP thread
-    each); returns the last run's loop time, steps and atoms, and particle-steps per second,
-    and every run's (``loops``: the warm-up first).
+    each); returns the timed run's loop time, steps and atoms, and particle-steps per second.
     Raises RuntimeError with the log's tail if LAMMPS fails."""
     lmp = find_lmp()
     if lmp is None:
@@ -187,7 +186,7 @@ def run_lammps(in_path, ranks: int = 1, timeout: float = 1800.0) -> dict:
         tail = "\n".join((text or p.stdout + p.stderr).splitlines()[-15:])
         raise RuntimeError(f"LAMMPS failed on {in_path} (exit {p.returncode}):\n{tail}")
     timed = loops[-1]
-    return {**timed, "ranks": ranks, "process_wall_s": wall, "loops": loops,
+    return {**timed, "ranks": ranks, "process_wall_s": wall,
             "particle_steps_per_s": timed["atoms"] * timed["steps"] / timed["wall_s"],
             "lammps_version": _version(text)}
 
