@@ -66,7 +66,8 @@ def _manifest_row(input_, kind, status, reason="", run_id="", line=None):
 
 
 def ingest_campaign(root, *, reduction: dict | None = None, progress: bool = True,
-                    keep_examples: int = 0, workers: int | None = None) -> IngestResult:
+                    keep_examples: int = 0, workers: int | None = None,
+                    data_roots=()) -> IngestResult:
     """Read, check and reduce every shot of the campaign folder ``root``.
 
     Parameters
@@ -84,6 +85,11 @@ def ingest_campaign(root, *, reduction: dict | None = None, progress: bool = Tru
     workers : int, optional
         Processes reducing shots in parallel (default: one per core); batches smaller than
         :data:`PARALLEL_MIN_SHOTS` run in this process. Results do not depend on it.
+    data_roots : sequence of paths
+        Folders besides the campaign folder where waveforms may lie. A campaign is
+        self-contained by default: a waveform path that resolves outside the campaign folder
+        (``../x.csv``, an absolute path, a symbolic link that points out) is rejected with its
+        run_id and line, and nothing outside is opened.
 
     Returns
     -------
@@ -114,15 +120,20 @@ def ingest_campaign(root, *, reduction: dict | None = None, progress: bool = Tru
     by_line: dict[int, list] = {}
     for v in camp.run_violations:
         by_line.setdefault(v.line, []).append(v)
+    raw_ids = camp.runs.attrs.get("raw_run_id", {})
     for line, vs in sorted(by_line.items()):
         reason = "; ".join((f"field '{v.field}': " if v.field else "") + v.message for v in vs)
+        rid = raw_ids.get(line, "")
+        who = f" (run_id {rid!r})" if rid else ""
         manifest.append(_manifest_row(f"{RUNS_FILE}:{line}", "run", "rejected",
-                                      f"{RUNS_FILE}, line {line}: {reason}", line=line))
+                                      f"{RUNS_FILE}, line {line}{who}: {reason}", run_id=rid,
+                                      line=line))
     for v in camp.theta_m_violations:
         manifest.append(_manifest_row(f"{THETA_M_FILE}:{v.line}", "theta_m", "rejected",
                                       str(v), line=v.line))
 
-    tasks = [(str(root), run._asdict(), setup, params) for run in
+    roots = [root.resolve()] + [Path(d).resolve() for d in (data_roots or ())]
+    tasks = [(str(root), run._asdict(), setup, params, roots) for run in
              camp.runs.itertuples(index=False)]
     referenced = {os.path.abspath(root / t[1]["waveform"]) for t in tasks}
     n_workers = _n_workers(workers, len(tasks))
@@ -168,8 +179,19 @@ def _n_workers(workers: int | None, n_tasks: int) -> int:
     return 1 if n_tasks < PARALLEL_MIN_SHOTS else max(1, min(workers, n_tasks))
 
 
-def _read_one(root: Path, rel: str, setup):
+def _inside(path: Path, roots) -> bool:
+    """Whether ``path`` (resolved: symbolic links followed) lies inside one of ``roots``."""
+    real = path.resolve()
+    return any(real == r or r in real.parents for r in roots)
+
+
+def _read_one(root: Path, rel: str, setup, roots=None):
     path = root / rel
+    if roots is not None and not _inside(path, roots):
+        where = "the campaign folder" + (" or a data root" if len(roots) > 1 else "")
+        raise InputError(path, f"resolves outside {where} (to {path.resolve()}); a campaign "
+                         "is self-contained: keep its waveforms inside its folder, or name "
+                         "their folder with --data-root", display=rel)
     st = read_waveform(path, accel_unit=setup.accel_unit, time_unit=setup.time_unit,
                        sensitivity_mV_per_mps2=setup.sensitivity_mV_per_mps2)
     if len(st) != 1:
@@ -185,17 +207,19 @@ def _read_one(root: Path, rel: str, setup):
 
 def _reduce_one(task):
     """Read, check and reduce one run-sheet row: (shot row or None, manifest row)."""
-    root, run, setup, params = task
+    root, run, setup, params, roots = task
     root = Path(root)
     rel = Path(run["waveform"])
     try:
-        path, tr = _read_one(root, run["waveform"], setup)
+        path, tr = _read_one(root, run["waveform"], setup, roots)
         res = reduce_trace(tr, params)
     except LabkitError as exc:
-        msg = str(exc)
-        path = root / rel
-        if not msg.startswith(str(path)):
-            msg = f"{path}: {msg}"
+        # every message names the file one way, relative to the campaign, after the run
+        if isinstance(exc, InputError) and exc.path is not None:
+            msg = str(exc.shown_as(str(rel)))
+        else:
+            msg = f"{rel}: {exc}"
+        msg = f"{RUNS_FILE} line {run['line']} (run_id {run['run_id']!r}): {msg}"
         return None, _manifest_row(rel, "waveform", "rejected", msg, run["run_id"],
                                    run["line"])
     th = run.get("thickness_mm")

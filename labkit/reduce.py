@@ -14,10 +14,8 @@ import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
-from obspy.signal.filter import lowpass as _obspy_lowpass
-from obspy.signal.trigger import classic_sta_lta
 
-from .errors import ReductionError
+from .errors import InputError, ReductionError
 from .provenance import record
 
 __all__ = ["ReductionParams", "PeakResult", "robust_noise", "detect_onset", "fit_baseline",
@@ -33,6 +31,9 @@ FLAG_DESCRIPTIONS = {
     "low_snr": "alpha_peak / noise below the threshold",
     "polarity": "the largest excursion has the sign opposite to the campaign's",
     "nonfinite": "NaN or inf samples",
+    "ringing": "the largest excursion comes after the first pulse (ringing, a second impact, or "
+               "motion that builds up): alpha_peak is not the first pulse's (see "
+               "first_pulse_mps2)",
 }
 
 
@@ -40,29 +41,47 @@ FLAG_DESCRIPTIONS = {
 class ReductionParams:
     """Parameters of the reduction; every time in seconds.
 
+    Windows given in seconds suit one sampling rate; each has a floor in samples so that a
+    record at a low rate (a strong-motion record at 100 Hz) still gets a window of enough
+    samples: the length used is the larger of the two.
+
     Attributes
     ----------
     onset_method : {'threshold', 'stalta'}
-        ``threshold``: the last sample before the largest excursion that lies within
-        ``onset_threshold_sigma`` robust standard deviations of the pre-impact median, plus one.
-        ``stalta``: the first sample where the classic STA/LTA ratio of the squared signal
-        exceeds ``stalta_on`` (ObsPy's ``classic_sta_lta``); it triggers later than the true onset.
+        ``threshold``: the first sample that departs from the pre-event level by more than
+        ``onset_threshold_sigma`` robust standard deviations of the pre-event noise (see
+        :func:`leading_noise`). ``stalta``: the first sample where the classic STA/LTA ratio
+        of the squared signal exceeds ``stalta_on`` (ObsPy's ``classic_sta_lta``); it
+        triggers later than the true onset.
     onset_threshold_sigma : float
-        Threshold in units of the robust pre-impact noise [-].
+        Threshold in units of the robust pre-event noise [-].
+    lead_fraction : float
+        The noise is first estimated on the leading segment before the record reaches this
+        fraction of its largest excursion, then on the samples before the first departure
+        (iterated until the onset no longer moves) [-].
     sta_s, lta_s : float
         STA and LTA window lengths [s].
     stalta_on : float
         STA/LTA trigger ratio [-].
     baseline_window_s : float
-        Length of the pre-impact baseline window [s].
+        Longest pre-event baseline window [s]; the window is the pre-event segment up to this
+        length (or ``baseline_window_samples``, whichever is longer).
+    baseline_window_samples : int
+        Floor of the longest window in samples [-] (200: at 100 Hz, 2 s).
     baseline_gap_s : float
-        Gap between the end of the baseline window and the onset [s].
+        Gap between the end of the baseline window and the onset [s] ...
+    baseline_gap_samples : int
+        ... at least this many samples [-].
     baseline_min_s : float
-        Shorter available windows are flagged ``no_baseline_room`` [s].
+        A window shorter than this [s] ...
+    baseline_min_samples : int
+        ... or than this many samples is flagged ``no_baseline_room`` [-].
     baseline_mode : {'mean', 'linear'}
         Remove the window's mean, or its least-squares line extrapolated over the record.
     search_window_s : float or None
-        alpha_peak is searched in [onset, onset + search_window_s]; None: to the end [s].
+        alpha_peak is searched in [onset, onset + search_window_s]; None (the default): to the
+        end of the record [s]. A largest excursion after the first pulse is flagged
+        ``ringing``.
     lowpass_hz : float or None
         Zero-phase 4-pole Butterworth low-pass before picking (ObsPy ``lowpass``) [Hz].
     refine_peak : bool
@@ -80,14 +99,18 @@ class ReductionParams:
 
     onset_method: str = "threshold"
     onset_threshold_sigma: float = 8.0
+    lead_fraction: float = 0.2
     sta_s: float = 0.2e-3
     lta_s: float = 5e-3
     stalta_on: float = 5.0
     baseline_window_s: float = 5e-3
+    baseline_window_samples: int = 200
     baseline_gap_s: float = 0.2e-3
+    baseline_gap_samples: int = 2
     baseline_min_s: float = 1e-3
+    baseline_min_samples: int = 50
     baseline_mode: str = "mean"
-    search_window_s: float | None = 20e-3
+    search_window_s: float | None = None
     lowpass_hz: float | None = None
     refine_peak: bool = True
     min_snr: float = 10.0
@@ -108,10 +131,23 @@ class ReductionParams:
                      "lta_s", "stalta_on"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name}: expected > 0, got {getattr(self, name)!r}")
+        if not 0 < self.lead_fraction < 1:
+            raise ValueError(f"lead_fraction: expected in (0, 1), got {self.lead_fraction!r}")
+        for name in ("baseline_window_samples", "baseline_gap_samples", "baseline_min_samples"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise ValueError(f"{name}: expected an integer >= 0, got {v!r}")
+        if self.search_window_s is not None and not self.search_window_s > 0:
+            raise ValueError(f"search_window_s: expected > 0 or None, got "
+                             f"{self.search_window_s!r}")
 
     def replace(self, **kw) -> ReductionParams:
         """A copy with some fields changed."""
         return dataclasses.replace(self, **kw)
+
+    def samples(self, seconds: float, floor: int, fs: float) -> int:
+        """A window of ``seconds`` [s] at ``fs`` [Hz] in samples, at least ``floor``."""
+        return max(int(round(seconds * fs)), int(floor))
 
 
 @dataclass(frozen=True)
@@ -146,6 +182,8 @@ class PeakResult:
             "flags": list(self.flags),
             "baseline_window_s": list(self.baseline_window_s),
             "sampling_rate_hz": self.sampling_rate_hz,
+            "first_pulse_mps2": self.extra.get("first_pulse_mps2"),
+            "refinement": self.extra.get("refinement"),
         }
 
 
@@ -163,8 +201,22 @@ def robust_noise(x: np.ndarray) -> tuple[float, float]:
     return med, float(MAD_TO_SIGMA * _median(np.abs(x - med)))
 
 
-def detect_onset(x: np.ndarray, fs: float, params: ReductionParams = ReductionParams()) -> int:
-    """Index of the first sample of the impact.
+#: Fewest samples a noise estimate is made from.
+MIN_NOISE_SAMPLES = 16
+#: Iterations of the leading-segment noise estimate (it converges in 1-3 on every record seen).
+MAX_NOISE_ITERATIONS = 8
+
+
+def leading_noise(x: np.ndarray, fs: float, params: ReductionParams = ReductionParams()):
+    """Pre-event level and noise of a record, and the first departure from them.
+
+    1. The leading segment: the samples before the record first reaches ``lead_fraction``
+       of its largest excursion (from a rough median); its median b0 and robust sigma s0
+       (1.4826 MAD) are a first estimate.
+    2. The first departure i1: the first sample with |x - b0| > ``onset_threshold_sigma`` s0.
+    3. b0, s0 again from the samples before i1 (less the baseline gap), until i1 no longer
+       moves. So the noise comes from the quiet part only, even on a record whose motion
+       builds up for a long time before its peak.
 
     Parameters
     ----------
@@ -173,7 +225,58 @@ def detect_onset(x: np.ndarray, fs: float, params: ReductionParams = ReductionPa
     fs : float
         Sampling rate [Hz].
     params : ReductionParams
-        ``onset_method`` and its thresholds.
+
+    Returns
+    -------
+    (b0, s0, i1, i_max) : (float [m/s2], float [m/s2], int, int)
+        i_max: index of the largest excursion.
+
+    Raises
+    ------
+    ReductionError
+        No excursion stands above the noise, or no quiet samples before it.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    med = _median(x[:: max(1, len(x) // 1024)])  # rough level, from a subsample
+    dev = np.abs(x - med)
+    i_max = int(np.argmax(dev))
+    i_lead = int(np.argmax(dev > params.lead_fraction * dev[i_max]))
+    gap = params.samples(params.baseline_gap_s, params.baseline_gap_samples, fs)
+    seg = x[:i_lead] if i_lead >= MIN_NOISE_SAMPLES else x[:max(MIN_NOISE_SAMPLES, len(x) // 10)]
+    b0, s0 = robust_noise(seg)
+    i1 = -1
+    for _ in range(MAX_NOISE_ITERATIONS):
+        if s0 == 0.0:
+            s0 = float(np.std(seg)) or np.finfo(float).tiny
+        height = abs(x[i_max] - b0) / s0
+        if height < params.onset_threshold_sigma:
+            raise ReductionError(f"no impact found: the largest excursion is {height:.1f} sigma "
+                                 f"of the pre-event noise (threshold "
+                                 f"{params.onset_threshold_sigma})")
+        above = np.abs(x[: i_max + 1] - b0) > params.onset_threshold_sigma * s0
+        i_new = int(np.argmax(above))
+        if i_new == i1:
+            break
+        i1 = i_new
+        stop = i1 - gap
+        if stop < MIN_NOISE_SAMPLES:
+            break  # too few quiet samples to do better (the baseline will say so)
+        seg = x[:stop]
+        b0, s0 = robust_noise(seg)
+    return b0, s0, i1, i_max
+
+
+def detect_onset(x: np.ndarray, fs: float, params: ReductionParams = ReductionParams()) -> int:
+    """Index of the first sample of the impact: the first departure from the pre-event noise.
+
+    Parameters
+    ----------
+    x : ndarray
+        Samples [m/s2], finite.
+    fs : float
+        Sampling rate [Hz].
+    params : ReductionParams
+        ``onset_method`` and its thresholds (see :func:`leading_noise`).
 
     Raises
     ------
@@ -181,26 +284,16 @@ def detect_onset(x: np.ndarray, fs: float, params: ReductionParams = ReductionPa
         When no excursion stands above the noise.
     """
     x = np.asarray(x, dtype=np.float64)
-    med = _median(x[:: max(1, len(x) // 1024)])  # rough level, from a subsample
-    i_max = int(np.argmax(np.abs(x - med)))
-    # robust pre-impact level from the samples before the largest excursion
-    pre = x[:i_max] if i_max >= 16 else x[: max(16, len(x) // 10)]
-    b0, s0 = robust_noise(pre)
-    if s0 == 0.0:
-        s0 = float(np.std(pre)) or np.finfo(float).tiny
-    height = abs(x[i_max] - b0) / s0
-    if height < params.onset_threshold_sigma:
-        raise ReductionError(f"no impact found: the largest excursion is {height:.1f} sigma of "
-                             f"the pre-impact noise (threshold {params.onset_threshold_sigma})")
+    b0, _, i1, i_max = leading_noise(x, fs, params)
     if params.onset_method == "threshold":
-        thr = params.onset_threshold_sigma * s0
-        below = np.nonzero(np.abs(x[: i_max + 1] - b0) <= thr)[0]
-        return int(below[-1] + 1) if below.size else 0
+        return i1
     nsta = max(1, int(round(params.sta_s * fs)))
     nlta = max(nsta + 1, int(round(params.lta_s * fs)))
     if len(x) <= nlta:
         raise ReductionError(f"record of {len(x)} samples shorter than the LTA window "
                              f"({nlta} samples)")
+    from obspy.signal.trigger import classic_sta_lta  # scipy.signal: 1 s to import, on use
+
     ratio = classic_sta_lta(x - b0, nsta, nlta)
     above = np.nonzero(ratio[: i_max + 1] > params.stalta_on)[0]
     if above.size == 0:
@@ -210,7 +303,11 @@ def detect_onset(x: np.ndarray, fs: float, params: ReductionParams = ReductionPa
 
 def fit_baseline(x: np.ndarray, fs: float, i_onset: int,
                  params: ReductionParams = ReductionParams()):
-    """Baseline of the pre-impact window ending ``baseline_gap_s`` before the onset.
+    """Baseline of the pre-event window ending a gap before the onset.
+
+    The window is the pre-event segment [onset - gap - L, onset - gap), as long as the record
+    allows up to L = max(``baseline_window_s`` fs, ``baseline_window_samples``) samples; the
+    gap is max(``baseline_gap_s`` fs, ``baseline_gap_samples``).
 
     Returns
     -------
@@ -223,16 +320,18 @@ def fit_baseline(x: np.ndarray, fs: float, i_onset: int,
     slope : float
         Slope of the linear baseline [m/s3] (0 for 'mean').
     short : bool
-        True when the window is shorter than ``baseline_min_s``.
+        True when the window is shorter than max(``baseline_min_s`` fs,
+        ``baseline_min_samples``).
     """
-    gap = int(round(params.baseline_gap_s * fs))
-    nwin = max(2, int(round(params.baseline_window_s * fs)))
+    gap = params.samples(params.baseline_gap_s, params.baseline_gap_samples, fs)
+    nwin = max(2, params.samples(params.baseline_window_s, params.baseline_window_samples, fs))
     stop = max(0, i_onset - gap)
     start = max(0, stop - nwin)
     if stop - start < 2:
         raise ReductionError(f"no room for a baseline: the onset is at sample {i_onset}, "
                              f"{i_onset / fs * 1e3:.3f} ms after the start of the record")
-    short = (stop - start) < params.baseline_min_s * fs
+    short = (stop - start) < min(nwin, params.samples(params.baseline_min_s,
+                                                      params.baseline_min_samples, fs))
     w = x[start:stop]
     n = np.arange(len(x), dtype=np.float64)
     if params.baseline_mode == "linear":
@@ -246,6 +345,17 @@ def fit_baseline(x: np.ndarray, fs: float, i_onset: int,
     return baseline, float(np.sqrt(np.mean(resid**2))), (start, stop), float(slope), bool(short)
 
 
+def first_pulse(y: np.ndarray, i_onset: int) -> tuple[int, float]:
+    """End (exclusive) and largest |y| of the first pulse after the onset: the samples from the
+    onset until y (baseline removed) first crosses zero against the sign of its departure."""
+    if i_onset >= len(y):
+        return i_onset, 0.0
+    s = 1.0 if y[i_onset] >= 0 else -1.0
+    back = s * y[i_onset:] <= 0
+    end = i_onset + (int(np.argmax(back)) if back.any() else len(back))
+    return end, float(np.max(np.abs(y[i_onset:max(end, i_onset + 1)])))
+
+
 def _quadratic_fit(x: np.ndarray, y: np.ndarray):
     """Least-squares a x^2 + b x + c through (x, y), by the normal equations (small n)."""
     x2 = x * x
@@ -257,7 +367,8 @@ def _quadratic_fit(x: np.ndarray, y: np.ndarray):
 
 
 def pick_peak(y: np.ndarray, i_start: int, i_stop: int, refine: bool = True,
-              top_fraction: float = 0.9, max_half_width: int = 25):
+              top_fraction: float = 0.9, max_half_width: int = 25, min_top_samples: int = 5,
+              info: dict | None = None):
     """Largest excursion of ``y`` (baseline removed) in [i_start, i_stop).
 
     Returns (index, sub-sample offset in samples, signed value).
@@ -265,13 +376,22 @@ def pick_peak(y: np.ndarray, i_start: int, i_stop: int, refine: bool = True,
     With ``refine``, a parabola is fitted by least squares to the samples around the maximum
     of |y| that stay above ``top_fraction`` of it (at most ``max_half_width`` on each side):
     its vertex gives the offset and the value. Averaging over the top of the pulse cuts the
-    noise on alpha_peak by about the square root of the number of samples there; a spike only
-    1-2 samples wide falls back to the parabola through the three samples around the maximum.
+    noise on alpha_peak by about the square root of the number of samples there. A top of
+    fewer than 5 samples is not resolved: the sample value is kept
+    (a three-point parabola through a noisy, coarsely sampled top, as in a 100 Hz
+    strong-motion record, adds more than it corrects: +0.25 % on the K-NET test record,
+    +0.7 % on a 250 Hz K2 record). ``min_top_samples`` <= 3 falls back to the parabola
+    through the three samples around the maximum instead.
+    ``info`` (a dict), when given, receives ``refinement``: what was done.
     """
     seg = np.abs(y[i_start:i_stop])
     i = i_start + int(np.argmax(seg))
     value = float(y[i])
+    info = {} if info is None else info
+    info["refinement"] = "none (not asked)"
     if not refine or not 0 < i < len(y) - 1:
+        if refine:
+            info["refinement"] = "none (peak at the end of the record)"
         return i, 0.0, value
     s = 1.0 if value >= 0 else -1.0
     top = s * value * top_fraction
@@ -281,16 +401,23 @@ def pick_peak(y: np.ndarray, i_start: int, i_stop: int, refine: bool = True,
     hi = i
     while hi + 1 <= min(len(y) - 1, i + max_half_width) and s * y[hi + 1] >= top:
         hi += 1
-    if hi - lo + 1 >= 5:
+    n_top = hi - lo + 1
+    if n_top >= 5:
         a, b, c = _quadratic_fit(np.arange(lo - i, hi - i + 1, dtype=np.float64),
                                  s * y[lo:hi + 1])
         if a < 0:
             xv = -b / (2.0 * a)
             if lo - i <= xv <= hi - i:
+                info["refinement"] = f"least-squares parabola over {n_top} samples"
                 return i, float(xv), s * float(c - b * b / (4.0 * a))
+    if min_top_samples > 3:
+        info["refinement"] = (f"none: the top of the pulse spans {n_top} sample(s), fewer than "
+                              "5")
+        return i, 0.0, value
     a, b, c = s * y[i - 1], s * y[i], s * y[i + 1]
     denom = a - 2.0 * b + c
     offset = 0.0
+    info["refinement"] = "three-point parabola"
     if denom < 0:
         offset = float(np.clip(0.5 * (a - c) / denom, -0.5, 0.5))
         value = s * float(b - 0.25 * (a - c) * offset)
@@ -351,7 +478,7 @@ def reduce_samples(x: np.ndarray, fs: float, time_origin_s: float = 0.0,
     if bad.any():
         k = int(np.argmax(bad))
         raise ReductionError(f"{int(bad.sum())} non-finite (NaN or inf) samples, the first at "
-                             f"sample {k} (t = {time_origin_s + k / fs:.6g} s)")
+                             f"sample {k} (t = {time_origin_s + k / fs:.6g} s)", sample=k)
     flags = []
     i_on = detect_onset(x, fs, params)
     baseline, noise, (w0, w1), slope, short = fit_baseline(x, fs, i_on, params)
@@ -359,10 +486,13 @@ def reduce_samples(x: np.ndarray, fs: float, time_origin_s: float = 0.0,
         flags.append("no_baseline_room")
     y = x - baseline
     if params.lowpass_hz is not None:
-        y = _obspy_lowpass(y, params.lowpass_hz, fs, corners=4, zerophase=True)
+        from obspy.signal.filter import lowpass  # scipy.signal: imported only when asked for
+
+        y = lowpass(y, params.lowpass_hz, fs, corners=4, zerophase=True)
     i_stop = len(y) if params.search_window_s is None else \
         min(len(y), i_on + max(1, int(round(params.search_window_s * fs))))
-    i_pk, off, value = pick_peak(y, i_on, i_stop, refine=params.refine_peak)
+    pinfo: dict = {}
+    i_pk, off, value = pick_peak(y, i_on, i_stop, refine=params.refine_peak, info=pinfo)
     alpha = abs(value)
     polarity = -1 if value < 0 else 1
     if params.expected_polarity and polarity != params.expected_polarity:
@@ -370,6 +500,9 @@ def reduce_samples(x: np.ndarray, fs: float, time_origin_s: float = 0.0,
     snr = alpha / noise if noise > 0 else float("inf")
     if snr < params.min_snr:
         flags.append("low_snr")
+    pulse_end, pulse_max = first_pulse(y, i_on)
+    if i_pk >= pulse_end and abs(y[i_pk]) > pulse_max + 3.0 * noise:
+        flags.append("ringing")
     n_clip = clipped_samples(x, params.clip_level_mps2, params.min_clip_run)
     if n_clip:
         flags.append("clipped")
@@ -378,7 +511,9 @@ def reduce_samples(x: np.ndarray, fs: float, time_origin_s: float = 0.0,
         onset_s=time_origin_s + i_on / fs, baseline_mps2=float(baseline[i_on]),
         noise_rms_mps2=noise, snr=snr, polarity=polarity, flags=tuple(flags), i_onset=i_on,
         i_peak=i_pk, baseline_window_s=(time_origin_s + w0 / fs, time_origin_s + w1 / fs),
-        baseline_slope_mps3=slope, sampling_rate_hz=fs, extra={"n_clipped": n_clip},
+        baseline_slope_mps3=slope, sampling_rate_hz=fs,
+        extra={"n_clipped": n_clip, "first_pulse_mps2": pulse_max, **pinfo,
+               "first_pulse_end_s": time_origin_s + pulse_end / fs},
     )
 
 
@@ -400,7 +535,18 @@ def reduce_trace(tr, params: ReductionParams = ReductionParams()) -> PeakResult:
     """
     labkit_stats = getattr(tr.stats, "labkit", None) or {}
     t0 = float(labkit_stats.get("time_origin_s", 0.0) or 0.0)
-    res = reduce_samples(tr.data, tr.stats.sampling_rate, t0, params)
+    try:
+        res = reduce_samples(tr.data, tr.stats.sampling_rate, t0, params)
+    except ReductionError as exc:
+        source = labkit_stats.get("source")
+        if source is None:
+            raise
+        line0 = labkit_stats.get("first_data_line")
+        if exc.sample is not None and line0:  # a lab CSV: the line in the file
+            raise InputError(source, str(exc), row=int(line0) + exc.sample,
+                             field=labkit_stats.get("accel_name")) from None
+        where = f"trace {tr.id}: " if tr.id.strip(".") else ""
+        raise InputError(source, where + str(exc)) from None
     record(tr,
         f"labkit.reduce.detect_onset(method={params.onset_method!r}, "
         f"threshold_sigma={params.onset_threshold_sigma}) -> onset_s={res.onset_s:.6g}")

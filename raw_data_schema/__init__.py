@@ -12,6 +12,7 @@ This module knows nothing of physics. It reports violations as :class:`Violation
 
 from __future__ import annotations
 
+import difflib
 import json
 import math
 from dataclasses import dataclass
@@ -53,17 +54,31 @@ def load_schema(name: str) -> dict:
 
 
 def validate_document(doc: dict, name: str, path: str) -> list[Violation]:
-    """Validate a parsed document (e.g. a TOML file) against JSON Schema ``name``."""
+    """Validate a parsed document (e.g. a TOML file) against JSON Schema ``name``.
+
+    An unknown key is reported as one violation per key, ``field`` the key's dotted path,
+    with the nearest allowed key of its table ("did you mean") when there is a close one.
+    """
     schema = load_schema(name)
     validator = jsonschema.Draft202012Validator(schema)
     out = []
     for err in sorted(validator.iter_errors(doc), key=lambda e: list(e.absolute_path)):
         key = ".".join(str(p) for p in err.absolute_path) or None
         msg = err.message
-        if err.validator == "required" and key is None:
-            pass
-        elif err.validator == "additionalProperties":
-            msg = f"unknown key(s): {err.message}"
+        if err.validator == "additionalProperties":
+            allowed = sorted(err.schema.get("properties", {}))
+            table = f"[{key}]" if key else "the top level"
+            for extra in sorted(set(err.instance) - set(allowed)):
+                near = difflib.get_close_matches(extra, allowed, n=1, cutoff=0.6)
+                hint = (f"; did you mean '{near[0]}'?" if near
+                        else f"; allowed keys: {', '.join(allowed)}")
+                out.append(Violation(path, None, f"{key}.{extra}" if key else extra,
+                                     f"unknown key '{extra}' in {table}{hint}"))
+            continue
+        if err.validator == "required":
+            table = f"[{key}]" if key else "the top level"
+            missing = [r for r in err.validator_value if r not in err.instance]
+            msg = f"{table} needs the key(s) {', '.join(repr(m) for m in missing)}"
         out.append(Violation(path, None, key, msg))
     return out
 

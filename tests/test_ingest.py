@@ -164,7 +164,8 @@ sampling_rate_hz = 50000
 
 
 @pytest.mark.parametrize("toml,runs,msg", [
-    (GOOD_TOML.replace("grain_diameter_mm = 0.4\n", ""), "run_id\n", "'grain_diameter_mm' is a required property"),
+    (GOOD_TOML.replace("grain_diameter_mm = 0.4\n", ""), "run_id\n",
+     "line 1: [setup] needs the key(s) 'grain_diameter_mm'"),
     (GOOD_TOML.replace("sampling_rate_hz = 50000", 'sampling_rate_hz = 50000\nunit = "mV"'),
      "run_id\n", "sensitivity_mV_per_mps2"),
     (GOOD_TOML + "colour = 3\n", "run_id\n", "unknown key"),
@@ -195,3 +196,97 @@ def test_manifest_json_free_of_nan(corpus, tmp_path):
     root, _, _ = corpus
     res = ingest_campaign(root, progress=False)
     json.dumps(res.manifest.to_dict(orient="records"))
+
+
+# ------------------------------------------------------------ real lab files (issue 12, part 3)
+def _mini_campaign(root, runs_text, theta_text="W,theta_m_deg\n0.01,68\n0.01,69\n", toml=GOOD_TOML):
+    (root / "waveforms").mkdir(parents=True, exist_ok=True)
+    (root / "campaign.toml").write_text(toml)
+    (root / "runs.csv").write_text(runs_text)
+    (root / "theta_m.csv").write_text(theta_text)
+    for i in range(3):
+        (root / "waveforms" / f"s{i}.csv").write_text(_good_csv(seed=i))
+    return root
+
+
+def test_european_run_sheet_semicolons_and_decimal_commas(tmp_path):
+    runs = ("run_id;W;theta_deg;outcome;waveform\n"
+            "E1;0,0069;60,5;crater;waveforms/s0.csv\n"
+            "E2;0,01;67;collapse;waveforms/s1.csv\n")
+    root = _mini_campaign(tmp_path / "eu", runs, "W;theta_m_deg\n0,01;68,2\n0,01;69,1\n")
+    res = ingest_campaign(root, progress=False)
+    assert res.n_rejected == 0
+    assert list(res.shots.W) == [0.0069, 0.01]
+    assert list(res.shots.theta_deg) == [60.5, 67.0]
+    assert list(res.theta_m.theta_m_deg) == [68.2, 69.1]
+
+
+def test_unparseable_run_sheet_says_the_separator_once(tmp_path, capsys):
+    runs = "run_id|W|theta_deg|outcome|waveform\nE1|0.01|60|crater|waveforms/s0.csv\n"
+    root = _mini_campaign(tmp_path / "pipe", runs)
+    assert main(["ingest", str(root), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "found '|'" in err and "',', ';' or a tab" in err
+    assert err.count("missing required column") == 0 and err.count("\n") == 1
+
+
+def test_misspelt_campaign_key_says_where_and_the_nearest_key(tmp_path, capsys):
+    toml = GOOD_TOML.replace("layer_thickness_mm", "layer_thicknes_mm")
+    root = _mini_campaign(tmp_path / "typo", "run_id,W,theta_deg,outcome,waveform\n", toml=toml)
+    assert main(["ingest", str(root), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "line 5: unknown key 'layer_thicknes_mm' in [setup]" in err
+    assert "did you mean 'layer_thickness_mm'?" in err
+    assert "Additional properties" not in err
+
+
+@pytest.mark.parametrize("where", ["dotdot", "absolute", "symlink"])
+def test_waveform_outside_the_campaign_is_rejected_and_not_read(tmp_path, where):
+    outside = tmp_path / "x.csv"
+    outside.write_text(_good_csv(seed=9))
+    root = tmp_path / "deep" / "camp"
+    if where == "dotdot":
+        path = "../../x.csv"
+    elif where == "absolute":
+        path = str(outside)
+    else:
+        (root / "waveforms").mkdir(parents=True)
+        (root / "waveforms" / "link.csv").symlink_to(outside)
+        path = "waveforms/link.csv"
+    runs = ("run_id,W,theta_deg,outcome,waveform\n"
+            f"IN,0.01,60,crater,waveforms/s0.csv\nOUT,0.01,60,crater,{path}\n")
+    _mini_campaign(root, runs)
+    import labkit.campaign as lc
+
+    opened = []
+    real = lc.read_waveform
+    lc.read_waveform = lambda p, **kw: (opened.append(str(p)), real(p, **kw))[1]
+    try:
+        res = ingest_campaign(root, progress=False)
+    finally:
+        lc.read_waveform = real
+    assert list(res.shots.run_id) == ["IN"]
+    rej = res.manifest[res.manifest.status == "rejected"].iloc[0]
+    assert rej.run_id == "OUT" and rej.line == 3
+    assert "runs.csv line 3 (run_id 'OUT')" in rej.reason
+    assert "resolves outside the campaign folder" in rej.reason
+    assert not any("x.csv" in p or "link.csv" in p for p in opened)
+    # a named data root lets it in
+    res2 = ingest_campaign(root, progress=False, data_roots=[tmp_path])
+    assert sorted(res2.shots.run_id) == ["IN", "OUT"]
+
+
+def test_missing_waveform_and_bad_row_name_run_id_and_line(tmp_path):
+    runs = ("run_id,W,theta_deg,outcome,waveform\n"
+            "A1,0.01,60,crater,waveforms/s0.csv\n"
+            "A2,0.01,60,crater,waveforms/gone.csv\n"
+            "A3,0.01,95,crater,waveforms/s1.csv\n")
+    root = _mini_campaign(tmp_path / "m", runs)
+    res = ingest_campaign(root, progress=False)
+    rej = res.manifest[res.manifest.status == "rejected"].set_index("run_id")
+    assert rej.loc["A2", "reason"] == ("runs.csv line 3 (run_id 'A2'): waveforms/gone.csv: "
+                                       "file not found")
+    assert rej.loc["A3", "line"] == 4
+    assert rej.loc["A3", "reason"].startswith("runs.csv, line 4 (run_id 'A3'): field 'theta_deg'")
+    # paths one way: relative to the campaign, never absolute
+    assert str(root) not in " ".join(res.manifest.reason)

@@ -172,3 +172,46 @@ def test_unknown_binary_and_missing_files(tmp_path):
         read_waveform(p)
     with pytest.raises(InputError, match="file not found"):
         read_waveform(tmp_path / "missing.mseed")
+
+
+# -------------------------------------------------------------------- real lab files (issue 12)
+def _picoscope(t, x, blank_after_units=True, blank_inside_at=None):
+    lines = ["PicoScope 6", "", "Time;Channel A", "(ms);(mV)"]
+    if blank_after_units:
+        lines.append("")  # what PicoScope 6 writes between the units row and the data
+    for k, (a, b) in enumerate(zip(t * 1e3, x * 10.0, strict=True)):
+        if k == blank_inside_at:
+            lines.append("")
+        lines.append(f"{_fmt(a, ',')};{_fmt(b, ',')}")
+    return "\n".join(lines) + "\n"
+
+
+def test_picoscope_blank_line_after_the_units_row_is_skipped(tmp_path, record):
+    t, x = record
+    p = tmp_path / "pico.csv"
+    p.write_text(_picoscope(t, x))
+    tr = read_lab_csv(p, sensitivity_mV_per_mps2=10.0)
+    np.testing.assert_allclose(tr.data, x, rtol=1e-7, atol=1e-9)
+    assert tr.stats.labkit.first_data_line == 6
+    assert reduce_trace(tr).alpha_peak_mps2 == pytest.approx(8.0, rel=5e-3)
+
+
+def test_a_blank_line_inside_the_data_is_still_an_error_with_its_line(tmp_path, record):
+    t, x = record
+    p = tmp_path / "pico_hole.csv"
+    p.write_text(_picoscope(t, x, blank_inside_at=100))  # data start at line 6
+    with pytest.raises(InputError, match=r"line 106, field 'Time': time is missing"):
+        read_lab_csv(p, sensitivity_mV_per_mps2=10.0)
+
+
+def test_nonfinite_sample_is_reported_with_the_files_line(tmp_path, record):
+    t, x = record
+    x = x.copy()
+    x[300] = np.nan
+    p = write_lab_csv(tmp_path / "holey.csv", t, x)  # header on line 1: sample 300 on line 302
+    tr = read_waveform(p)[0]
+    with pytest.raises(InputError) as exc:
+        reduce_trace(tr)
+    msg = str(exc.value)
+    assert msg.startswith(str(p)) and "line 302" in msg and "accel_mps2" in msg
+    assert "non-finite" in msg

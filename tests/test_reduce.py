@@ -88,7 +88,7 @@ def test_pick_peak_recovers_a_parabola_exactly(n):
     # n = 3: the three-point fallback; more: the least-squares fit over the top
     c = (n - 1) / 2 + 0.3
     y = -(1.0 - (np.arange(n) - c) ** 2 / (c * c * 2))
-    i, off, v = pick_peak(y, 0, n, refine=True)
+    i, off, v = pick_peak(y, 0, n, refine=True, min_top_samples=3)
     assert i + off == pytest.approx(c) and v == pytest.approx(-1.0)
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import csv
 import hashlib
 import io
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -65,19 +66,32 @@ def _sha256(path: Path) -> str:
 
 
 def read_setup(path) -> tuple[Setup, dict]:
-    """Parse and validate ``campaign.toml``; return the SI :class:`Setup` and the raw dict."""
+    """Parse and validate ``campaign.toml``; return the SI :class:`Setup` and the raw dict.
+
+    A misspelt key is named with its table and line, and the nearest valid key."""
     path = Path(path)
     if not path.exists():
         raise InputError(path, "missing; every campaign folder needs a campaign.toml "
                          "(see raw_data_schema/campaign.schema.json)")
+    text = path.read_text("utf-8-sig")
     try:
-        doc = tomllib.loads(path.read_text("utf-8-sig"))
+        doc = tomllib.loads(text)
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise InputError(path, f"not valid TOML: {exc}") from None
     violations = raw_data_schema.validate_document(doc, "campaign", str(path))
     if violations:
-        raise InputError(path, "; ".join(
-            (f"key '{v.field}': " if v.field else "") + v.message for v in violations))
+        msgs = []
+        for k, v in enumerate(violations):
+            named = (v.field is None or f"'{v.field.rsplit('.', 1)[-1]}'" in v.message
+                     or f"[{v.field}]" in v.message)
+            m = v.message if named else f"key '{v.field}': {v.message}"
+            line = _toml_line(text, v.field) if v.field else None
+            if k and line is not None:
+                m = f"line {line}: {m}"
+            msgs.append(m)
+        first = violations[0]
+        raise InputError(path, "; ".join(msgs),
+                         row=_toml_line(text, first.field) if first.field else None)
     s, a = doc["setup"], doc["accelerometer"]
     setup = Setup(
         grain_diameter_m=s["grain_diameter_mm"] * MM_TO_M,
@@ -104,6 +118,40 @@ def read_setup(path) -> tuple[Setup, dict]:
     return setup, doc
 
 
+def _toml_line(text: str, dotted: str) -> int | None:
+    """1-based line of key ``a.b`` in a TOML text (its table header, then the key), if found."""
+    parts = dotted.split(".")
+    key = parts[-1]
+    table = ".".join(parts[:-1])
+    in_table = table == ""
+    for i, line in enumerate(text.splitlines(), 1):
+        st = line.strip()
+        if st.startswith("["):
+            in_table = st.strip("[] ").split("#")[0].strip() == table
+            if not table and st.strip("[] ") == key:
+                return i
+            continue
+        if in_table and re.match(rf"^\s*['\"]?{re.escape(key)}['\"]?\s*=", line):
+            return i
+    return None
+
+
+#: Separators a run sheet may use (a spreadsheet in a European locale writes ';' with a
+#: decimal comma), in the order they are tried.
+TABLE_SEPARATORS = (",", ";", "\t")
+
+
+def _sniff_separator(header_line: str, fields: list[str]) -> str | None:
+    """The separator that splits the header into the most known column names."""
+    best, n_best = None, 0
+    for sep in TABLE_SEPARATORS:
+        cols = [c.strip().strip('"') for c in header_line.split(sep)]
+        n = sum(c in fields for c in cols)
+        if n > n_best:
+            best, n_best = sep, n
+    return best
+
+
 def _read_table(path: Path, name: str):
     if not path.exists():
         raise InputError(path, f"missing; expected the {name} table "
@@ -111,12 +159,34 @@ def _read_table(path: Path, name: str):
     text = path.read_text("utf-8-sig")
     if not text.strip():
         raise InputError(path, "empty file; expected a header row and data rows")
-    rows = [r for r in csv.reader(io.StringIO(text))]
+    fields = [f["name"] for f in raw_data_schema.load_schema(name)["fields"]]
+    lines_all = text.splitlines()
+    header_idx = next(i for i, ln in enumerate(lines_all) if ln.strip())
+    sep = _sniff_separator(lines_all[header_idx], fields)
+    if sep is None:
+        found = sorted({c for c in lines_all[header_idx] if c in "|:,;\t "},
+                       key=lines_all[header_idx].count, reverse=True)
+        seen = repr(found[0]) if found else "no separator"
+        required = [f["name"] for f in raw_data_schema.load_schema(name)["fields"]
+                    if f.get("constraints", {}).get("required")]
+        raise InputError(path, f"cannot read the header {lines_all[header_idx][:80]!r}: with "
+                         "',', ';' or a tab as the separator it names none of the columns "
+                         f"{required} (found {seen}); expected e.g. "
+                         f"'{','.join(required)}'", row=header_idx + 1)
+    rows = [r for r in csv.reader(io.StringIO(text), delimiter=sep)]
     # blank lines are allowed anywhere; keep line numbers right
     numbered = [(i + 1, r) for i, r in enumerate(rows) if any(c.strip() for c in r)]
     header_line, header = numbered[0]
     data = [r for _, r in numbered[1:]]
     lines = [ln for ln, _ in numbered[1:]]
+    decimal = "."
+    if sep != ",":  # a decimal comma in the numeric columns (a European spreadsheet)
+        numeric = [header.index(f["name"]) for f in raw_data_schema.load_schema(name)["fields"]
+                   if f.get("type") == "number" and f["name"] in header]
+        if any("," in r[j] for r in data for j in numeric if j < len(r)):
+            decimal = ","
+            data = [[c.replace(",", ".") if j in numeric else c for j, c in enumerate(r)]
+                    for r in data]
     records, row_v, table_v = raw_data_schema.validate_table(header, data, name, str(path),
                                                              first_data_line=header_line + 1)
     if table_v:
@@ -126,7 +196,10 @@ def _read_table(path: Path, name: str):
     records = [(pos_to_line[ln], rec) for ln, rec in records]
     row_v = [raw_data_schema.Violation(v.path, pos_to_line.get(v.line, v.line), v.field,
                                        v.message) for v in row_v]
-    return records, row_v
+    # what each line's row said, as written (a rejected row keeps its run_id in the manifest)
+    raw_by_line = {ln: dict(zip([h.strip() for h in header], r, strict=False))
+                   for ln, r in zip(lines, data, strict=True)}
+    return records, row_v, {"separator": sep, "decimal": decimal, "raw": raw_by_line}
 
 
 def load_runs(path):
@@ -141,16 +214,18 @@ def load_runs(path):
         One per broken rule; the rows concerned are not in ``runs``.
     """
     path = Path(path)
-    records, row_v = _read_table(path, "runs")
+    records, row_v, info = _read_table(path, "runs")
     cols = [f["name"] for f in raw_data_schema.load_schema("runs")["fields"]]
     df = pd.DataFrame([{**rec, "line": ln} for ln, rec in records], columns=cols + ["line"])
+    df.attrs.update(separator=info["separator"], decimal=info["decimal"],
+                    raw_run_id={ln: r.get("run_id", "").strip() for ln, r in info["raw"].items()})
     return df, row_v
 
 
 def load_theta_m(path):
     """Read and validate ``theta_m.csv``: columns W, theta_m_deg, line."""
     path = Path(path)
-    records, row_v = _read_table(path, "theta_m")
+    records, row_v, _ = _read_table(path, "theta_m")
     df = pd.DataFrame([{**rec, "line": ln} for ln, rec in records],
                       columns=["W", "theta_m_deg", "line"])
     return df, row_v

@@ -159,6 +159,10 @@ def sniff_lab_csv(path, head: bytes | None = None) -> CsvLayout:
                     t_unit = t_unit or nxt[t_idx].strip("()[] ")
                     a_unit = a_unit or nxt[a_idx].strip("()[] ")
                     data_i += 1
+            # blank lines between the header (or units row) and the data (PicoScope writes
+            # one); a blank line inside the data is still an error with its line
+            while data_i < len(lines) and not lines[data_i].strip(" \t,;\r"):
+                data_i += 1
             decimal = "."
             if sep != ",":
                 for row in lines[data_i:data_i + 50]:
@@ -310,7 +314,7 @@ def read_lab_csv(path, *, accel_unit: str | None = None, time_unit: str | None =
     tr.stats.starttime = UTCDateTime(float(t[0]))
     tr.stats.labkit = AttribDict({
         "source": str(path), "format": "LABCSV", "time_origin_s": float(t[0]),
-        "first_data_line": layout.data_line,
+        "first_data_line": layout.data_line, "accel_name": layout.accel_name,
     })
     record(tr,
         f"labkit.io.labcsv.read_lab_csv(path={path.name!r}, sep={layout.sep!r}, "

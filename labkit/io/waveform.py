@@ -10,7 +10,6 @@ from obspy.core.util import AttribDict
 
 from ..errors import InputError
 from ..provenance import record
-from .labcsv import read_lab_csv
 
 __all__ = ["read_waveform", "LAB_CSV_SUFFIXES"]
 
@@ -45,6 +44,8 @@ def read_waveform(path, *, accel_unit: str | None = None, time_unit: str | None 
     if not path.is_file():
         raise InputError(path, "not a regular file")
     if path.suffix.lower() in LAB_CSV_SUFFIXES:
+        from .labcsv import read_lab_csv  # pandas, only for lab CSVs
+
         return Stream([read_lab_csv(path, accel_unit=accel_unit, time_unit=time_unit,
                                     sensitivity_mV_per_mps2=sensitivity_mV_per_mps2)])
     if path.stat().st_size == 0:
