@@ -19,12 +19,45 @@ from .model import (
     ShotFit,
     fit_k_from_shots,
     k_from_attenuation,
+    plateau_consistency,
     theta_m_at,
     theta_m_plateau,
     theta_m_table,
 )
 
-__all__ = ["Analysis", "conditions_table", "analyse_campaign", "analyse_ingest"]
+__all__ = ["Analysis", "conditions_table", "analyse_campaign", "analyse_ingest",
+           "k_shots_text", "THETA_M_MODES"]
+
+#: The rules for theta_m in the shot fit.
+THETA_M_MODES = ("plateau", "interpolated")
+
+
+def _g(x: float) -> str:
+    """A number for reading: 4 significant digits, no exponent for everyday magnitudes."""
+    if not np.isfinite(x):
+        return "inf" if x > 0 else "-inf" if x < 0 else "n/a"
+    return f"{x:.4g}" if 1e-3 <= abs(x) < 1e5 or x == 0 else f"{x:.3g}"
+
+
+def k_shots_text(fit: ShotFit) -> str:
+    """k from the shots in words: a value with its interval where it was fitted, a bound
+    where the shots only bound it (never a point value then)."""
+    lvl = f"{fit.level:.0%}"
+    if fit.status == "too_few":
+        return f"not estimated ({fit.message})"
+    if fit.status == "one_class":
+        lo, hi = fit.k95
+        side = f"k < {_g(hi)}" if np.isfinite(hi) else f"k > {_g(lo)}"
+        return (f"{side} (95 %, one-sided): {fit.message.split(':')[0]}; a bound, not a fit "
+                f"(n = {fit.n})")
+    if fit.status == "separated":
+        return (f"{_g(fit.k_low)} < k < {_g(fit.k_high)} ({lvl}; 95 %: {_g(fit.k95[0])} - "
+                f"{_g(fit.k95[1])}), a bound: the {fit.n} outcomes are perfectly separated "
+                "(every k in "
+                f"{_g(fit.k_separating[0])} - {_g(fit.k_separating[1])} classifies them all), "
+                "so the scatter and k cannot be fitted")
+    return (f"{_g(fit.k)}, {lvl} interval {_g(fit.k_low)} - {_g(fit.k_high)} "
+            f"(maximum likelihood, n = {fit.n}; threshold scatter s = {_g(fit.s_mps2)} m/s2)")
 
 
 def conditions_table(shots: pd.DataFrame) -> pd.DataFrame:
@@ -59,12 +92,20 @@ class Analysis:
     w_range: tuple
     fit_shots: pd.DataFrame
     notes: list = field(default_factory=list)
+    theta_m_mode: str = "plateau"
+
+
+def _in_range(df: pd.DataFrame, w_range) -> pd.Series:
+    return (df["W"] >= w_range[0] - 1e-12) & (df["W"] <= w_range[1] + 1e-12)
 
 
 def analyse_ingest(ing: IngestResult, *, law: AttenuationLaw | None = None,
                    w_range: tuple = PAPER_PLATEAU_W, n_draws: int = 100_000,
                    seed: int = 0, theta_m_mode: str = "plateau") -> Analysis:
     """From an ingested campaign to theta_m, conditions and both estimates of k.
+
+    Every shot left out of a figure or a fit is counted in ``notes`` with the reason, and so
+    is a plateau whose per-W theta_m means disagree (:func:`labkit.model.plateau_consistency`).
 
     Parameters
     ----------
@@ -73,20 +114,42 @@ def analyse_ingest(ing: IngestResult, *, law: AttenuationLaw | None = None,
     law : AttenuationLaw, optional
         Default: the paper's (beta0 = 0.33 +/- 0.05, gamma2 = 1.36 +/- 0.05).
     w_range : (float, float)
-        Water contents of the plateau used for the alpha_peak-theta diagram and the fit.
+        Water contents of the plateau [-]: the shots of the alpha_peak-theta diagram and of the
+        k fit, and the measurements averaged into the plateau theta_m.
     n_draws : int
         Monte Carlo draws for k.
     seed : int
         Monte Carlo seed.
     theta_m_mode : {'plateau', 'interpolated'}
         theta_m in the shot fit: the plateau mean (the paper), fitted as a nuisance parameter
-        constrained by its standard error, or theta_m(W) interpolated (taken as exact).
+        constrained by its standard error, or theta_m(W) interpolated linearly between the
+        measured W (taken as exact) for each shot's W.
     """
+    if theta_m_mode not in THETA_M_MODES:
+        raise ValueError(f"theta_m_mode: expected one of {THETA_M_MODES}, got {theta_m_mode!r}")
+    w_range = (float(w_range[0]), float(w_range[1]))
+    if not w_range[0] <= w_range[1]:
+        raise ValueError(f"w_range: expected MIN <= MAX, got {w_range[0]:g},{w_range[1]:g}")
     law = law or PAPER_ATTENUATION
     setup = ing.campaign.setup
     tm_tbl = theta_m_table(ing.theta_m)
     notes = []
-    plateau = theta_m_plateau(ing.theta_m, *w_range)
+    try:
+        plateau = theta_m_plateau(ing.theta_m, *w_range)
+    except ValueError:
+        raise ValueError(f"no theta_m measurement with {w_range[0]:g} <= W <= {w_range[1]:g} "
+                         f"(theta_m.csv has W = {sorted(set(ing.theta_m['W']))}); choose "
+                         "--w-range to cover the plateau") from None
+    cons = plateau_consistency(ing.theta_m, *w_range)
+    plateau["consistency"] = cons
+    if not cons["consistent"]:
+        notes.append(
+            f"theta_m is not flat over {w_range[0]:g} <= W <= {w_range[1]:g}: the per-W means "
+            f"give chi2 = {cons['chi2']:.1f} for {cons['dof']} degrees of freedom (p = "
+            f"{cons['p']:.2g}); the mean at W = {cons['W_max_dev']:g} lies "
+            f"{cons['max_dev_se']:.1f} standard errors from the common value. The plateau mean "
+            f"{plateau['mean_deg']:.2f} deg is a poor description there: use --theta-m "
+            "interpolate, or a narrower --w-range.")
     base = Base.rectangle(setup.container_width_m, setup.container_length_m)
     kw = dict(thickness_m=setup.layer_thickness_m, grain_m=setup.grain_diameter_m, base=base,
               thickness_err_m=setup.layer_thickness_err_m,
@@ -94,33 +157,45 @@ def analyse_ingest(ing: IngestResult, *, law: AttenuationLaw | None = None,
     k_lin = k_from_attenuation(law, method="linear", **kw)
     k_mc = k_from_attenuation(law, method="montecarlo", n_draws=n_draws, seed=seed, **kw)
     shots = ing.shots
-    sel = shots[(shots["W"] >= w_range[0] - 1e-12) & (shots["W"] <= w_range[1] + 1e-12)]
+    inside = _in_range(shots, w_range)
+    sel = shots[inside]
+    n_out = int((~inside).sum())
+    if n_out:
+        ws = sorted(set(shots.loc[~inside, "W"]))
+        notes.append(
+            f"{n_out} of {len(shots)} shots (W = {', '.join(f'{w:g}' for w in ws)}) lie outside "
+            f"the plateau range {w_range[0]:g} <= W <= {w_range[1]:g}: they are in the "
+            "theta-W diagram but left out of the alpha_peak-theta diagram and the k fit "
+            "(set --w-range to include them).")
     usable = sel[fit_mask(sel)]
     if len(usable) < len(sel):
         notes.append(f"{len(sel) - len(usable)} clipped shot(s) left out of the k fit "
-                     "(their alpha_peak is a lower bound)")
+                     "(their alpha_peak is a lower bound); they are drawn in the diagram")
     tm_err = None
     if theta_m_mode == "plateau":
         tm = plateau["mean_deg"]
         tm_err = plateau["sem_deg"]
-    elif theta_m_mode == "interpolated":
-        tm = theta_m_at(usable["W"].to_numpy(), tm_tbl)[0]
     else:
-        raise ValueError("theta_m_mode: expected 'plateau' or 'interpolated'")
+        tm = theta_m_at(usable["W"].to_numpy(), tm_tbl)[0]
+        notes.append("theta_m of each shot interpolated linearly in W between the measured "
+                     "means, taken as exact in the k fit (its standard error is not "
+                     "propagated into k in this mode)")
     fit = fit_k_from_shots(usable["alpha_peak_mps2"].to_numpy(), usable["theta_deg"].to_numpy(),
                            (usable["outcome"] == "collapse").to_numpy(), tm,
                            setup.gravity_mps2, theta_m_err_deg=tm_err)
+    notes.append(f"k from the shots uses {len(usable)} of the {len(shots)} shots.")
     if (ing.theta_m["W"] == 0).any() or (shots["W"] == 0).any():
         notes.append("W = 0 (dry): a dry pile flows at its surface when tilted past its "
                      "angle of repose instead of slipping as a block, so the block model and "
                      "theta_m(0) describe a different failure there (paper, Sec. 3).")
     return Analysis(ing, tm_tbl, plateau, conditions_table(shots), law, base, k_lin, k_mc,
-                    fit, tuple(w_range), usable, notes)
+                    fit, tuple(w_range), usable, notes, theta_m_mode)
 
 
 def analyse_campaign(root, *, law: AttenuationLaw | None = None, reduction: dict | None = None,
-                     progress: bool = True, keep_examples: int = 4, **kw) -> Analysis:
+                     progress: bool = True, keep_examples: int = 4, data_roots=(),
+                     **kw) -> Analysis:
     """:func:`ingest_campaign` then :func:`analyse_ingest`."""
     ing = ingest_campaign(root, reduction=reduction, progress=progress,
-                          keep_examples=keep_examples)
+                          keep_examples=keep_examples, data_roots=data_roots)
     return analyse_ingest(ing, law=law, **kw)

@@ -1,12 +1,18 @@
 """``labkit``: the command line. Each subcommand parses, calls one workflow, prints.
 
-Exit status: 0 success; 1 some inputs rejected (``ingest``, ``report``; everything good was
-still written); 2 usage error or an unreadable input.
+Exit status: 0 success; 1 some inputs rejected (``pick``, ``ingest``, ``report``; everything
+good was still written); 2 usage error or an unreadable input.
+
+Start-up is kept short: this module imports only the standard library at the top, and a
+subcommand's options (some need the library's defaults, which import numpy and more) are
+declared only for the subcommand being run, so ``labkit --version`` and ``labkit --help``
+import no scientific package (benchmarks/startup.py measures it).
 """
 
 from __future__ import annotations
 
 import argparse
+import glob
 import json
 import shlex
 import sys
@@ -14,44 +20,89 @@ import time
 from pathlib import Path
 
 from . import __version__
-from .constants import MM_TO_M
-from .errors import LabkitError
 
 __all__ = ["main"]
+
+#: The subcommands and their one-line help, in the order ``--help`` lists them.
+COMMANDS = {
+    "pick": "reduce waveform files (paths or glob patterns) and print alpha_peak",
+    "ingest": "check and reduce a campaign folder into shots.csv",
+    "k": "k +/- dk from the attenuation law (paper, Sec. 4.2)",
+    "report": "HTML report of a campaign (phase diagrams, k, tables)",
+    "synth": "write a synthetic campaign with known truth",
+    "demo": "synth -> ingest -> phase diagrams -> k -> report",
+}
+
+#: Fewest Monte Carlo draws beyond each end of an interval (the ends are percentiles; with
+#: 1000 draws in each tail their standard error is about 2 % of sigma).
+MIN_TAIL_DRAWS = 1000
+
+
+class _UsageError(Exception):
+    """A bad option value found after parsing (argparse's own errors exit 2 directly)."""
 
 
 def _floats(text: str, n: int | None = None, sep: str = ",") -> list[float]:
     try:
-        vals = [float(x) for x in text.replace("x", sep).replace("X", sep).split(sep) if x != ""]
+        vals = [float(x) for x in text.split(sep) if x.strip() != ""]
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected numbers separated by '{sep}', got {text!r}") from None
     if n is not None and len(vals) != n:
-        raise argparse.ArgumentTypeError(f"expected {n} numbers, got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected {n} numbers separated by '{sep}', got {text!r}")
     return vals
 
 
 def _base_mm(text: str):
-    return _floats(text, 2)
+    """'98x148' (also 'X'): two lengths in mm; '98*148' and the like get a suggestion."""
+    t = text.strip()
+    if "x" not in t.lower():
+        for wrong in ("*", "×", ",", ";", "/", " "):
+            a, found, b = t.partition(wrong)
+            if found and a.strip() and b.strip():
+                raise argparse.ArgumentTypeError(
+                    f"expected WIDTHxLENGTH in mm, got {text!r}; did you mean "
+                    f"'{a.strip()}x{b.strip()}'?")
+        raise argparse.ArgumentTypeError(f"expected WIDTHxLENGTH in mm, e.g. 98x148; got {text!r}")
+    return _floats(t.lower(), 2, sep="x")
 
 
 def _pair(text: str):
     return _floats(text, 2)
 
 
+def _positive(kind: str, unit: str):
+    def conv(text: str):
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number [{unit}], got {text!r}") from None
+        if kind == ">0" and not v > 0:
+            raise argparse.ArgumentTypeError(f"expected > 0 {unit}, got {text}")
+        if kind == ">=0" and not v >= 0:
+            raise argparse.ArgumentTypeError(f"expected >= 0 {unit}, got {text}")
+        return v
+    return conv
+
+
+# ---------------------------------------------------------------------------------- options
 def _reduction_args(p):
     g = p.add_argument_group("reduction")
     g.add_argument("--onset-method", choices=["threshold", "stalta"], default=None)
-    g.add_argument("--onset-sigma", type=float, default=None,
+    g.add_argument("--onset-sigma", type=_positive(">0", "sigma"), default=None,
                    help="onset threshold in robust noise sigmas (default 8)")
     g.add_argument("--baseline", choices=["mean", "linear"], default=None,
-                   help="baseline model of the pre-impact window (default mean)")
-    g.add_argument("--baseline-window-ms", type=float, default=None,
-                   help="length of the pre-impact window [ms] (default 5)")
-    g.add_argument("--lowpass-hz", type=float, default=None,
+                   help="baseline model of the pre-event window (default mean)")
+    g.add_argument("--baseline-window-ms", type=_positive(">0", "ms"), default=None,
+                   help="longest pre-event window [ms] (default 5, at least 200 samples)")
+    g.add_argument("--search-window-ms", type=_positive(">0", "ms"), default=None,
+                   help="search alpha_peak only this long after the onset [ms] "
+                        "(default: to the end of the record)")
+    g.add_argument("--lowpass-hz", type=_positive(">0", "Hz"), default=None,
                    help="zero-phase low-pass before picking [Hz] (default off)")
     g.add_argument("--no-refine", action="store_true",
                    help="no parabolic sub-sample refinement of the peak")
-    g.add_argument("--min-snr", type=float, default=None, help="flag low_snr below this")
+    g.add_argument("--min-snr", type=_positive(">=0", ""), default=None,
+                   help="flag low_snr below this")
 
 
 def _reduction_overrides(a) -> dict:
@@ -64,6 +115,8 @@ def _reduction_overrides(a) -> dict:
         kw["baseline_mode"] = a.baseline
     if a.baseline_window_ms is not None:
         kw["baseline_window_s"] = a.baseline_window_ms * 1e-3
+    if a.search_window_ms is not None:
+        kw["search_window_s"] = a.search_window_ms * 1e-3
     if a.lowpass_hz is not None:
         kw["lowpass_hz"] = a.lowpass_hz
     if a.no_refine:
@@ -73,79 +126,92 @@ def _reduction_overrides(a) -> dict:
     return kw
 
 
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="labkit", description="Impact-induced collapse of an inclined wet granular layer: "
-        "from raw accelerometer shots to phase diagrams and the calibrated block model.")
-    p.add_argument("--version", action="version", version=f"labkit {__version__}")
-    sub = p.add_subparsers(dest="cmd", required=True, metavar="COMMAND")
+def _model_args(p):
+    """What every command that computes k from shots takes: the W range and theta_m's rule."""
+    g = p.add_argument_group("block model")
+    g.add_argument("--w-range", type=_pair, default=(0.0069, 0.020), metavar="MIN,MAX",
+                   help="water contents on theta_m's plateau: the shots of the alpha-theta "
+                        "diagram and of the k fit (default 0.0069,0.020, the paper's); shots "
+                        "outside are counted and said")
+    g.add_argument("--theta-m", choices=["plateau", "interpolate"], default="plateau",
+                   help="theta_m in the shot fit: 'plateau', the mean over --w-range with its "
+                        "standard error (fitted as a constrained nuisance parameter, the "
+                        "paper's rule), or 'interpolate', theta_m(W) of each shot's W, linear "
+                        "between the measured W (default plateau)")
 
-    s = sub.add_parser("pick", help="reduce one waveform file and print alpha_peak")
-    s.add_argument("file", type=Path)
-    s.add_argument("--json", action="store_true", help="print JSON (a list for several traces)")
+
+def _add_pick(s):
+    s.add_argument("files", nargs="+", metavar="FILE",
+                   help="waveform files or glob patterns ('shots/*.mseed')")
+    s.add_argument("--json", action="store_true",
+                   help="print JSON (one object for one trace, else a list)")
     s.add_argument("--unit", choices=["m/s^2", "g", "V", "mV"], default="m/s^2",
                    help="sample unit when the file's header does not say (default m/s^2)")
     s.add_argument("--time-unit", choices=["s", "ms", "us"], default="s",
                    help="time unit when the header does not say (default s)")
-    s.add_argument("--sensitivity-mv-per-mps2", type=float, default=None,
+    s.add_argument("--sensitivity-mv-per-mps2", type=_positive(">0", "mV/(m/s2)"), default=None,
                    help="sensor sensitivity [mV/(m/s2)] for voltage samples")
     s.add_argument("--polarity", choices=["negative", "positive", "any"], default="negative",
                    help="expected sign of the impact spike (default negative)")
     _reduction_args(s)
 
-    s = sub.add_parser("ingest", help="check and reduce a campaign folder into shots.csv")
+
+def _add_ingest(s):
     s.add_argument("campaign", type=Path)
     s.add_argument("--out", type=Path, required=True, help="output folder")
+    s.add_argument("--data-root", type=Path, action="append", default=[], metavar="DIR",
+                   help="a folder outside the campaign where its waveforms may lie "
+                        "(repeatable; default: waveforms must lie inside the campaign folder)")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     _reduction_args(s)
 
-    s = sub.add_parser("k", help="k +/- dk from the attenuation law (paper, Sec. 4.2)")
-    s.add_argument("--attenuation", type=Path, help="attenuation.json written by the DEM fits")
-    s.add_argument("--beta0", type=float)
-    s.add_argument("--beta0-err", type=float, default=0.0)
-    s.add_argument("--gamma2", type=float)
-    s.add_argument("--gamma2-err", type=float, default=0.0)
-    s.add_argument("--grain-mm", type=float, default=0.4, help="grain diameter d_g [mm]")
-    s.add_argument("--grain-err-mm", type=float, default=0.0)
-    s.add_argument("--thickness-mm", type=float, default=28.0, help="layer thickness Z [mm]")
-    s.add_argument("--thickness-err-mm", type=float, default=0.0)
+
+def _add_k(s):
+    s.add_argument("--attenuation", type=Path,
+                   help="attenuation.json written by the DEM fits (default: the paper's law)")
+    s.add_argument("--beta0", type=_positive(">0", ""), help="beta0 [-] (with --gamma2)")
+    s.add_argument("--beta0-err", type=_positive(">=0", ""), default=0.0)
+    s.add_argument("--gamma2", type=float, help="gamma2 [-] (with --beta0)")
+    s.add_argument("--gamma2-err", type=_positive(">=0", ""), default=0.0)
+    s.add_argument("--grain-mm", type=_positive(">0", "mm"), default=0.4,
+                   help="grain diameter d_g [mm] (default 0.4)")
+    s.add_argument("--grain-err-mm", type=_positive(">=0", "mm"), default=0.0)
+    s.add_argument("--thickness-mm", type=_positive(">0", "mm"), default=28.0,
+                   help="layer thickness Z [mm] (default 28)")
+    s.add_argument("--thickness-err-mm", type=_positive(">=0", "mm"), default=0.0)
     g = s.add_mutually_exclusive_group()
     g.add_argument("--base-mm", type=_base_mm, default=None,
                    help="rectangular base a x b [mm], e.g. 98x148 (default)")
-    g.add_argument("--disc-mm", type=float, default=None, help="circular base, diameter [mm]")
+    g.add_argument("--disc-mm", type=_positive(">0", "mm"), default=None,
+                   help="circular base, diameter [mm]")
     s.add_argument("--impact-mm", type=_pair, default=(0.0, 0.0),
                    help="impact point from the base centre x,y [mm] (default 0,0)")
     s.add_argument("--method", choices=["linear", "montecarlo"], default="linear")
     s.add_argument("--draws", type=int, default=100_000, help="Monte Carlo draws")
+    s.add_argument("--level", type=float, default=None,
+                   help="probability of the interval (default 0.6827: one sigma)")
     s.add_argument("--seed", type=int, default=0, help="Monte Carlo seed")
     s.add_argument("--json", action="store_true")
 
-    s = sub.add_parser("report", help="HTML report of a campaign (phase diagrams, k, tables)")
+
+def _add_report(s):
     s.add_argument("campaign", type=Path)
     s.add_argument("--out", type=Path, required=True)
     s.add_argument("--attenuation", type=Path, help="attenuation.json (default: the paper's)")
-    s.add_argument("--w-range", type=_pair, default=(0.0069, 0.020),
-                   help="plateau range of W, min,max (default 0.0069,0.020)")
+    s.add_argument("--data-root", type=Path, action="append", default=[], metavar="DIR",
+                   help="a folder outside the campaign where its waveforms may lie")
+    _model_args(s)
     s.add_argument("--draws", type=int, default=100_000)
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--quiet", action="store_true")
     _reduction_args(s)
 
-    s = sub.add_parser("synth", help="write a synthetic campaign with known truth")
-    s.add_argument("--out", type=Path, required=True)
-    s.add_argument("--seed", type=int, default=0)
-    _synth_args(s)
 
-    s = sub.add_parser("demo", help="synth -> ingest -> phase diagrams -> k -> report")
-    s.add_argument("--out", type=Path, default=Path("reports/demo"))
-    s.add_argument("--seed", type=int, default=0)
-    s.add_argument("--quiet", action="store_true")
-    return p
-
-
-def _synth_args(s):
+def _add_synth(s):
     from .synth import FORMATS, SynthConfig
 
+    s.add_argument("--out", type=Path, required=True)
+    s.add_argument("--seed", type=int, default=0)
     d = SynthConfig()
     s.add_argument("--k", type=float, default=d.k, help=f"true k (default {d.k})")
     s.add_argument("--theta-m-plateau", type=float, default=d.theta_m_plateau_deg,
@@ -175,6 +241,41 @@ def _synth_args(s):
                    help=f"waveform formats in rotation, from {','.join(FORMATS)}")
 
 
+def _add_demo(s):
+    s.add_argument("--out", type=Path, default=Path("reports/demo"))
+    s.add_argument("--seed", type=int, default=0)
+    _model_args(s)
+    s.add_argument("--quiet", action="store_true")
+
+
+_ADDERS = {"pick": _add_pick, "ingest": _add_ingest, "k": _add_k, "report": _add_report,
+           "synth": _add_synth, "demo": _add_demo}
+
+
+def _parser(cmd: str | None = None) -> argparse.ArgumentParser:
+    """The parser; only subcommand ``cmd`` gets its options (None: none, for --help)."""
+    p = argparse.ArgumentParser(
+        prog="labkit", description="Impact-induced collapse of an inclined wet granular layer: "
+        "from raw accelerometer shots to phase diagrams and the calibrated block model.",
+        epilog="'labkit COMMAND --help' lists a command's options.")
+    p.add_argument("--version", action="version", version=f"labkit {__version__}")
+    sub = p.add_subparsers(dest="cmd", required=True, metavar="COMMAND")
+    for name, text in COMMANDS.items():
+        s = sub.add_parser(name, help=text, description=text)
+        if name == cmd:
+            _ADDERS[name](s)
+    return p
+
+
+def _command_of(argv: list[str]) -> str | None:
+    for x in argv:
+        if x in COMMANDS:
+            return x
+        if not x.startswith("-"):
+            return None
+    return None
+
+
 def _synth_config(a):
     from .synth import SynthConfig
 
@@ -187,46 +288,83 @@ def _synth_config(a):
                        clip_fraction=a.clip_fraction, duration_s=a.duration, formats=a.formats)
 
 
-def _fmt_pick(path, i, res) -> str:
+# --------------------------------------------------------------------------------- commands
+def _fmt_pick(path, trace_id, res) -> str:
     d = res.to_dict()
     flags = ", ".join(d["flags"]) or "none"
-    return (f"{path} [trace {i}]: alpha_peak = {d['alpha_peak_mps2']:.5g} m/s2 ({d['polarity']}) "
-            f"at t = {d['t_peak_s']:.6g} s; onset {d['onset_s']:.6g} s; baseline "
-            f"{d['baseline_mps2']:.4g} m/s2; noise rms {d['noise_rms_mps2']:.3g} m/s2; "
+    return (f"{path} [{trace_id}]: alpha_peak = {d['alpha_peak_mps2']:.5g} m/s2 "
+            f"({d['polarity']}) at t = {d['t_peak_s']:.6g} s; onset {d['onset_s']:.6g} s; "
+            f"baseline {d['baseline_mps2']:.4g} m/s2; noise rms {d['noise_rms_mps2']:.3g} m/s2; "
             f"SNR {d['snr']:.4g}; flags: {flags}")
 
 
+def _expand(patterns: list[str]) -> list[tuple[str, str | None]]:
+    """(path, None) per file; (pattern, error) for a pattern that matches nothing."""
+    out = []
+    for pat in patterns:
+        if glob.has_magic(pat):
+            hits = sorted(glob.glob(pat, recursive=True))
+            if not hits:
+                out.append((pat, "no file matches this pattern"))
+            out += [(h, None) for h in hits if Path(h).is_file()]
+        else:
+            out.append((pat, None))
+    return out
+
+
 def _cmd_pick(a) -> int:
+    from .errors import LabkitError
     from .io.waveform import read_waveform
     from .reduce import ReductionParams, reduce_trace
 
     pol = {"negative": -1, "positive": 1, "any": 0}[a.polarity]
     params = ReductionParams(expected_polarity=pol, **_reduction_overrides(a))
-    st = read_waveform(a.file, accel_unit=a.unit, time_unit=a.time_unit,
-                       sensitivity_mV_per_mps2=a.sensitivity_mv_per_mps2)
-    results = []
-    for tr in st:
-        res = reduce_trace(tr, params)
-        results.append((tr, res))
-    if a.json:
-        docs = []
-        for tr, res in results:
+    docs, n_ok, n_bad = [], 0, 0
+    for path, err in _expand(a.files):
+        if err is not None:
+            docs.append({"file": path, "error": err})
+            n_bad += 1
+            continue
+        try:
+            st = read_waveform(path, accel_unit=a.unit, time_unit=a.time_unit,
+                               sensitivity_mV_per_mps2=a.sensitivity_mv_per_mps2)
+        except LabkitError as exc:
+            docs.append({"file": path, "error": str(exc)})
+            n_bad += 1
+            continue
+        for i, tr in enumerate(st):
+            tid = tr.id if tr.id.strip(".") else f"trace {i}"
+            try:
+                res = reduce_trace(tr, params)
+            except LabkitError as exc:
+                docs.append({"file": path, "trace_id": tid, "error": str(exc)})
+                n_bad += 1
+                continue
             d = res.to_dict()
-            d["trace_id"] = tr.id
-            d["processing"] = list(tr.stats.processing)
+            d.update(file=path, trace_id=tid, processing=list(tr.stats.processing))
             docs.append(d)
+            n_ok += 1
+            if not a.json:
+                print(_fmt_pick(path, tid, res))
+    for d in docs:
+        if "error" in d:
+            msg = d["error"]
+            if not msg.startswith(d["file"]):
+                msg = f"{d['file']}: {msg}"
+            print(f"labkit: error: {msg}", file=sys.stderr)
+    if a.json:
         print(json.dumps(docs[0] if len(docs) == 1 else docs, indent=2))
-    else:
-        for i, (_, res) in enumerate(results):
-            print(_fmt_pick(a.file, i, res))
-    return 0
+    if n_bad and len(docs) > 1:
+        print(f"labkit pick: {n_ok} trace(s) reduced, {n_bad} rejected", file=sys.stderr)
+    return 0 if not n_bad else (1 if n_ok else 2)
 
 
 def _cmd_ingest(a) -> int:
     from .campaign import ingest_campaign, write_ingest
 
     t0 = time.perf_counter()
-    res = ingest_campaign(a.campaign, reduction=_reduction_overrides(a), progress=not a.quiet)
+    res = ingest_campaign(a.campaign, reduction=_reduction_overrides(a), progress=not a.quiet,
+                          data_roots=a.data_root)
     paths = write_ingest(res, a.out)
     m = res.manifest
     n_acc = int(((m.kind == "waveform") & (m.status == "accepted")).sum())
@@ -239,42 +377,88 @@ def _cmd_ingest(a) -> int:
 
 
 def _cmd_k(a) -> int:
-    from .attenuation import AttenuationLaw
-    from .model import Base, k_from_attenuation
+    from .attenuation import PAPER_ATTENUATION, AttenuationLaw
+    from .constants import MM_TO_M
+    from .model import ONE_SIGMA, Base, k_from_attenuation
 
+    given = [n for n in ("beta0", "gamma2") if getattr(a, n) is not None]
+    errs = [n for n in ("beta0_err", "gamma2_err") if getattr(a, n)]
+    if a.attenuation is not None and (given or errs):
+        opts = ", ".join("--" + n.replace("_", "-") for n in given + errs)
+        raise _UsageError(f"give either --attenuation FILE or {opts}, not both")
+    if len(given) == 1:
+        other = "--gamma2" if given[0] == "beta0" else "--beta0"
+        raise _UsageError(f"--{given[0]} needs {other} too (or neither: the paper's law)")
+    if errs and not given:
+        raise _UsageError("--beta0-err and --gamma2-err go with --beta0 and --gamma2")
     if a.attenuation is not None:
         law = AttenuationLaw.read_json(a.attenuation)
-    else:
-        if a.beta0 is None or a.gamma2 is None:
-            raise LabkitError("give --beta0 and --gamma2 (with --beta0-err, --gamma2-err), or "
-                              "--attenuation FILE")
+    elif given:
         law = AttenuationLaw.from_errors(a.beta0, a.beta0_err, a.gamma2, a.gamma2_err)
-    ix, iy = (v * MM_TO_M for v in a.impact_mm)
-    if a.disc_mm is not None:
-        base = Base.disc(a.disc_mm * MM_TO_M, ix, iy)
     else:
-        w, l = a.base_mm or (98.0, 148.0)
-        base = Base.rectangle(w * MM_TO_M, l * MM_TO_M, ix, iy)
+        law = PAPER_ATTENUATION
+    a.level = ONE_SIGMA if a.level is None else a.level
+    if not 0 < a.level < 1:
+        raise _UsageError(f"--level: expected a probability in (0, 1), got {a.level}")
+    if a.method == "montecarlo":
+        need = int(-(-MIN_TAIL_DRAWS // ((1 - a.level) / 2)))
+        if a.draws < need:
+            raise _UsageError(f"--draws {a.draws} is too few for a {a.level:.4g} interval: "
+                              f"its ends are percentiles, and at least {MIN_TAIL_DRAWS} draws "
+                              f"must lie beyond each; use --draws {need} or more")
+    ix, iy = (v * MM_TO_M for v in a.impact_mm)
+    try:
+        if a.disc_mm is not None:
+            base = Base.disc(a.disc_mm * MM_TO_M, ix, iy)
+        else:
+            w, length = a.base_mm or (98.0, 148.0)
+            if not (w > 0 and length > 0):
+                raise _UsageError(f"--base-mm: expected lengths > 0 mm, got {w:g}x{length:g}")
+            base = Base.rectangle(w * MM_TO_M, length * MM_TO_M, ix, iy)
+    except ValueError as exc:
+        if "outside the base" in str(exc):
+            raise _UsageError(f"--impact-mm {a.impact_mm[0]:g},{a.impact_mm[1]:g} lies outside "
+                              "the base") from None
+        raise
     est = k_from_attenuation(law, thickness_m=a.thickness_mm * MM_TO_M,
                              grain_m=a.grain_mm * MM_TO_M, base=base,
                              thickness_err_m=a.thickness_err_mm * MM_TO_M,
                              grain_err_m=a.grain_err_mm * MM_TO_M, method=a.method,
-                             n_draws=a.draws, seed=a.seed)
+                             n_draws=a.draws, seed=a.seed, level=a.level)
     if a.json:
         from .report import _clean
 
-        d = est.to_dict()
-        print(json.dumps(_clean(d), indent=2))
+        print(json.dumps(_clean(est.to_dict()), indent=2))
     else:
-        print(f"k = {est.k:.5f} +/- {est.k_err:.5f} ({est.method}; 68 % interval "
+        print(f"k = {est.k:.5f} +/- {est.k_err:.5f} ({est.method}; {a.level:.1%} interval "
               f"[{est.k_low:.5f}, {est.k_high:.5f}])")
+        print(f"  attenuation law: {law.source} (beta0 = {law.beta0:.4g} +/- "
+              f"{law.stderr['beta0']:.2g}, gamma2 = {law.gamma2:.4g} +/- "
+              f"{law.stderr['gamma2']:.2g})")
         print(f"  Z/d_g = {est.z_tilde:.4g}, beta = {est.beta:.4g}, base: {est.base}")
-        print("  error budget: " + ", ".join(f"{n} {v:.1%}" for n, v in est.budget.items()))
+        names = {"thickness_m": "Z", "grain_m": "d_g"}
+        print("  error budget (share of var k): " + ", ".join(
+            f"{names.get(n, n)} {v:.1%}" for n, v in est.budget.items()))
         rho = est.inputs.get("corr_beta0_gamma2", 0.0)
         if abs(est.budget.get("correlations", 0.0)) > 0.5:
             print(f"  (beta0 and gamma2 are correlated, rho = {rho:+.3f}: each alone would give more "
                   "than the total; the correlation term takes most of it back)")
     return 0
+
+
+def _theta_m_mode(a) -> str:
+    return {"plateau": "plateau", "interpolate": "interpolated"}[a.theta_m]
+
+
+def _print_analysis(an, prefix: str):
+    """What the report says in words, in the terminal too: exclusions, bounds, warnings."""
+    from .analysis import k_shots_text
+
+    print(f"  k from the attenuation law: {an.k_linear.k:.4f} +/- {an.k_linear.k_err:.4f} "
+          f"(68 %, linear)")
+    print(f"  k from the shots: {k_shots_text(an.shot_fit)}")
+    for n in an.notes:
+        print(f"  note: {n}", file=sys.stderr)
 
 
 def _cmd_report(a, command: str) -> int:
@@ -285,10 +469,11 @@ def _cmd_report(a, command: str) -> int:
     law = AttenuationLaw.read_json(a.attenuation) if a.attenuation else None
     an = analyse_campaign(a.campaign, law=law, reduction=_reduction_overrides(a),
                           progress=not a.quiet, w_range=tuple(a.w_range), n_draws=a.draws,
-                          seed=a.seed)
+                          seed=a.seed, theta_m_mode=_theta_m_mode(a), data_roots=a.data_root)
     paths = write_report(an, a.out, command=command)
-    print(f"labkit report: k (attenuation) = {an.k_linear.k:.4f} +/- {an.k_linear.k_err:.4f}; "
-          f"k (shots, {an.shot_fit.status}) = {an.shot_fit.k:.4f}")
+    print(f"labkit report: {len(an.ingest.shots)} shots reduced, {an.ingest.n_rejected} inputs "
+          "rejected")
+    _print_analysis(an, "")
     print(f"  {paths['index.html'].resolve()}")
     return 1 if an.ingest.n_rejected else 0
 
@@ -310,15 +495,14 @@ def _cmd_demo(a, command: str) -> int:
     t0 = time.perf_counter()
     camp = a.out / "campaign"
     truth = write_campaign(camp, seed=a.seed, progress=not a.quiet, name="demo (synthetic)")
-    an = analyse_campaign(camp, progress=not a.quiet)
+    an = analyse_campaign(camp, progress=not a.quiet, w_range=tuple(a.w_range),
+                          theta_m_mode=_theta_m_mode(a))
     paths = write_report(an, a.out, title="labkit demo: a synthetic campaign with known truth",
                          command=command)
     dt = time.perf_counter() - t0
     print(f"labkit demo: {len(truth['shots'])} synthetic shots (true k = {truth['k']}), "
           f"{len(an.ingest.shots)} reduced, {an.ingest.n_rejected} rejected, in {dt:.1f} s")
-    print(f"  k from the paper's attenuation law: {an.k_linear.k:.4f} +/- {an.k_linear.k_err:.4f}")
-    print(f"  k from the shots ({an.shot_fit.status}): {an.shot_fit.k:.4f} "
-          f"[{an.shot_fit.k_low:.4f}, {an.shot_fit.k_high:.4f}]")
+    _print_analysis(an, "")
     print(f"  theta_m plateau: {an.plateau['mean_deg']:.2f} +/- {an.plateau['sem_deg']:.2f} deg "
           f"(true {truth['theta_m_plateau_deg']})")
     print(f"  report: {paths['index.html'].resolve()}")
@@ -328,8 +512,10 @@ def _cmd_demo(a, command: str) -> int:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``labkit`` command; returns the exit status."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    args = _parser().parse_args(argv)
+    args = _parser(_command_of(argv)).parse_args(argv)
     command = "labkit " + " ".join(shlex.quote(x) for x in argv)
+    from .errors import LabkitError
+
     try:
         if args.cmd == "pick":
             return _cmd_pick(args)
@@ -343,6 +529,9 @@ def main(argv: list[str] | None = None) -> int:
             return _cmd_synth(args)
         if args.cmd == "demo":
             return _cmd_demo(args, command)
+    except _UsageError as exc:
+        print(f"labkit {args.cmd}: error: {exc}", file=sys.stderr)
+        return 2
     except LabkitError as exc:
         print(f"labkit: error: {exc}", file=sys.stderr)
         return 2

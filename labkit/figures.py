@@ -21,7 +21,7 @@ from .constants import STANDARD_GRAVITY_MPS2  # noqa: E402
 from .model import collapse_boundary  # noqa: E402
 
 __all__ = ["theta_w_diagram", "alpha_theta_diagram", "waveform_figure", "save_figure",
-           "CLASS_STYLE"]
+           "shot_figures", "CLASS_STYLE"]
 
 #: Marker style of each class of condition / shot.
 CLASS_STYLE = {
@@ -63,12 +63,23 @@ def theta_w_diagram(conditions: pd.DataFrame, theta_m_tbl: pd.DataFrame, ax=None
             ax.scatter(sel["W"], sel["theta_deg"], s=25 + 25 * (sel["n_shots"] - 1),
                        linewidths=1.2, zorder=3, **style)
     if len(theta_m_tbl):
+        # open diamonds under bars drawn on top: an error bar shorter than the marker stays
+        # visible
+        ax.plot(theta_m_tbl["W"], theta_m_tbl["theta_m_mean_deg"], "D", mfc="white", mec="k",
+                ms=5, zorder=4, label=r"$\theta_m$ (mean $\pm$ s.e.)")
         ax.errorbar(theta_m_tbl["W"], theta_m_tbl["theta_m_mean_deg"],
-                    yerr=theta_m_tbl["theta_m_sem_deg"].fillna(0), fmt="D", color="k",
-                    ms=5, capsize=3, label=r"$\theta_m$ (mean $\pm$ s.e.)", zorder=4)
+                    yerr=theta_m_tbl["theta_m_sem_deg"].fillna(0), fmt="none", ecolor="k",
+                    elinewidth=1.4, capsize=4, capthick=1.4, zorder=5)
     ax.set_xlabel("water content W [-]")
     ax.set_ylabel(r"inclination $\theta$ [deg]")
-    ax.set_ylim(0, 90)
+    ys = list(conditions["theta_deg"]) + list(theta_m_tbl["theta_m_mean_deg"])
+    if ys:
+        pad = max(3.0, 0.05 * (max(ys) - min(ys)))
+        ax.set_ylim(max(0.0, min(ys) - pad), min(90.0, max(ys) + pad))
+    xs = list(conditions["W"]) + list(theta_m_tbl["W"])
+    if xs:
+        span = max(xs) - min(xs) or max(abs(max(xs)), 1e-3)
+        ax.set_xlim(min(xs) - 0.05 * span, max(xs) + 0.05 * span)
     ax.set_title(r"Outcomes in $\theta$-W space (marker size: shots per condition)")
     ax.legend(loc="lower right", fontsize=8)
     ax.grid(alpha=0.3)
@@ -92,10 +103,21 @@ def _alpha_theta_panel(ax, shots, theta_m_deg, k_att, k_shots, g, th_range, amax
                         label=f"68 % band [{k_att.k_low:.3f}, {k_att.k_high:.3f}]")
         ax.plot(th, lo, "r:", lw=1)
         ax.plot(th, hi, "r:", lw=1)
-    if k_shots is not None and np.isfinite(k_shots.k) and k_shots.k > 0:
-        word = "fitted" if k_shots.status == "fit" else "bounded"
+    if k_shots is not None and k_shots.status == "fit" and np.isfinite(k_shots.k):
         ax.plot(th, collapse_boundary(th, theta_m_deg, k_shots.k, g), "b--", lw=1.5,
-                label=f"k {word} from shots = {k_shots.k:.3f}")
+                label=f"k fitted from shots = {k_shots.k:.3f}")
+    elif k_shots is not None and k_shots.is_bound:
+        # a bound is drawn as the region it allows, hatched, never as a line
+        lo_k, hi_k = k_shots.k_low, k_shots.k_high
+        lo_k = lo_k if np.isfinite(lo_k) and lo_k > 0 else None
+        hi_k = hi_k if np.isfinite(hi_k) else None
+        top = collapse_boundary(th, theta_m_deg, lo_k, g) if lo_k else np.full_like(th, amax)
+        bot = collapse_boundary(th, theta_m_deg, hi_k, g) if hi_k else np.zeros_like(th)
+        what = (f"{k_shots.k_low:.3f} < k < {k_shots.k_high:.3f}" if lo_k and hi_k else
+                f"k < {k_shots.k_high:.3f}" if hi_k else f"k > {k_shots.k_low:.3f}")
+        ax.fill_between(th, bot, top, facecolor="none", edgecolor="tab:blue", hatch="///",
+                        lw=0, alpha=0.6, label=f"shots bound {what} ({k_shots.level:.0%}; "
+                        "not a fit)")
     ax.axvline(theta_m_deg, color="k", ls="--", lw=1, label=rf"$\theta_m$ = {theta_m_deg:.1f} deg")
     ax.set_xlim(*th_range)
     ax.set_ylim(0, amax)
@@ -137,7 +159,7 @@ def alpha_theta_diagram(shots: pd.DataFrame, theta_m_deg: float, *, k_att=None, 
                        (max(0.0, tmin), theta_m_deg + 1.5), amax, legend=True)
     _alpha_theta_panel(ax2, shots, theta_m_deg, k_att, k_shots, g,
                        (theta_m_deg - zoom_deg, theta_m_deg + 0.5), amax, legend=False)
-    ax2.set_title(f"zoom: the last {zoom_deg:g} deg below theta_m", fontsize=9)
+    ax2.set_title(rf"zoom: the last {zoom_deg:g} deg below $\theta_m$", fontsize=9)
     if w_range is not None:
         ax1.set_title(rf"Block model, {w_range[0]:g} $\leq$ W $\leq$ {w_range[1]:g}")
     fig.tight_layout()
@@ -178,9 +200,57 @@ def waveform_figure(examples: list, max_panels: int = 4, window_ms: tuple = (-3.
                 [res.baseline_mps2 + res.polarity * res.alpha_peak_mps2], "rv", ms=7,
                 label=rf"$\alpha_{{peak}}$ = {res.alpha_peak_mps2:.2f} m/s$^2$")
         ax.set_ylabel(r"$\alpha$ [m/s$^2$]")
-        ax.set_title(f"{rid} ({outcome}), SNR {res.snr:.0f}", fontsize=9)
+        ax.set_title(f"{rid} ({outcome}), SNR {res.snr:.0f}"
+                     + (f", flags: {', '.join(res.flags)}" if res.flags else ""), fontsize=9)
         ax.legend(loc="lower right", fontsize=7)
         ax.grid(alpha=0.3)
         ax.set_xlabel("time from the detected onset [ms]")
     fig.tight_layout()
     return fig
+
+
+def shot_figures(shots, out_dir, window_ms: tuple = (-3.0, 12.0), dpi: int = 60) -> dict:
+    """One small PNG per shot, for checking every shot by eye: the record around its onset
+    with the baseline window (green), the onset (orange) and alpha_peak (red triangle).
+
+    Parameters
+    ----------
+    shots : iterable of (run_id, Trace, PeakResult, outcome)
+    out_dir : path
+        Folder for ``RUN_ID.png`` (written atomically).
+    window_ms : (float, float)
+        Window around the onset [ms].
+    dpi : int
+        Resolution (60: a 240 x 132 pixel picture, ~10 kB).
+
+    Returns
+    -------
+    dict
+        run_id -> path written.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    fig, ax = plt.subplots(figsize=(4.0, 2.2))
+    paths = {}
+    for rid, tr, res, outcome in shots:
+        ax.cla()
+        t0 = float(tr.stats.get("labkit", {}).get("time_origin_s", 0.0) or 0.0)
+        rel_ms = (t0 + np.arange(tr.stats.npts) / tr.stats.sampling_rate - res.onset_s) * 1e3
+        m = (rel_ms >= window_ms[0]) & (rel_ms <= window_ms[1])
+        ax.plot(rel_ms[m], tr.data[m], "k-", lw=0.6)
+        b0, b1 = (np.array(res.baseline_window_s) - res.onset_s) * 1e3
+        ax.axvspan(max(b0, window_ms[0]), b1, color="tab:green", alpha=0.25)
+        ax.axvline(0.0, color="tab:orange", lw=0.8)
+        ax.plot([(res.t_peak_s - res.onset_s) * 1e3],
+                [res.baseline_mps2 + res.polarity * res.alpha_peak_mps2], "rv", ms=5)
+        flags = f" [{', '.join(res.flags)}]" if res.flags else ""
+        ax.set_title(rf"{rid}, {outcome}: $\alpha_{{peak}}$ = {res.alpha_peak_mps2:.3g} "
+                     rf"m/s$^2${flags}", fontsize=7)
+        ax.tick_params(labelsize=6)
+        ax.set_xlabel("ms from onset", fontsize=6, labelpad=1)
+        p = out / f"{rid}.png"
+        with atomic_path(p) as tmp:
+            fig.savefig(tmp, dpi=dpi, format="png")
+        paths[rid] = p
+    plt.close(fig)
+    return paths

@@ -30,8 +30,11 @@ __all__ = [
     "collapse_boundary", "predicts_collapse", "collapse_margin",
     "theta_m_table", "theta_m_at", "theta_m_plateau", "PAPER_PLATEAU_W",
     "Base", "gaussian_base_mean", "k_from_beta", "KEstimate", "k_from_attenuation",
-    "ShotFit", "fit_k_from_shots",
+    "ShotFit", "fit_k_from_shots", "shot_likelihood_k", "plateau_consistency",
 ]
+
+#: Probability inside one standard deviation of a normal distribution, erf(1 / sqrt(2)).
+ONE_SIGMA = float(special.erf(1 / math.sqrt(2)))
 
 #: The paper's plateau range of water content, where theta_m is nearly constant (68.4 deg).
 PAPER_PLATEAU_W = (0.0069, 0.020)
@@ -191,6 +194,52 @@ def theta_m_plateau(measurements: pd.DataFrame, w_min: float = PAPER_PLATEAU_W[0
     sem = float(np.std(x, ddof=1) / math.sqrt(len(x))) if len(x) > 1 else float("nan")
     return {"mean_deg": float(np.mean(x)), "sem_deg": sem, "n": int(len(x)),
             "n_W": int(sel["W"].nunique()), "w_min": w_min, "w_max": w_max}
+
+
+#: A plateau whose per-W means are this improbable under a common value is warned about.
+PLATEAU_P_WARN = 0.01
+
+
+def plateau_consistency(measurements: pd.DataFrame, w_min: float = PAPER_PLATEAU_W[0],
+                        w_max: float = PAPER_PLATEAU_W[1]) -> dict:
+    """Is theta_m flat over w_min <= W <= w_max? A chi-square test of the per-W means.
+
+    chi2 = sum_i ((m_i - m_w) / se_i)^2 over the water contents in the range, m_i the mean and
+    se_i the standard error of the measurements at W_i, m_w their inverse-variance weighted
+    mean; dof = (number of W) - 1; p = P(chi2_dof > chi2). A W with a single measurement
+    has no standard error and is left out of the test (and counted).
+
+    Returns
+    -------
+    dict
+        ``chi2``, ``dof``, ``p``, ``max_dev_se`` (largest |m_i - m_w| / se_i), ``W_max_dev``,
+        ``n_W_tested``, ``n_W_single``, ``consistent`` (p >= :data:`PLATEAU_P_WARN`; True when
+        there is nothing to test).
+    """
+    from scipy import stats
+
+    sel = measurements[(measurements["W"] >= w_min - 1e-12) & (measurements["W"] <= w_max + 1e-12)]
+    tbl = theta_m_table(sel) if len(sel) else theta_m_table(measurements.iloc[:0])
+    ok = tbl["n"] >= 2
+    ok &= tbl["theta_m_sem_deg"] > 0
+    t = tbl[ok]
+    out = {"chi2": float("nan"), "dof": 0, "p": float("nan"), "max_dev_se": float("nan"),
+           "W_max_dev": float("nan"), "n_W_tested": int(len(t)),
+           "n_W_single": int((tbl["n"] < 2).sum()), "consistent": True}
+    if len(t) < 2:
+        return out
+    m = t["theta_m_mean_deg"].to_numpy(float)
+    se = t["theta_m_sem_deg"].to_numpy(float)
+    w = 1.0 / se**2
+    mw = float(np.sum(w * m) / np.sum(w))
+    dev = (m - mw) / se
+    chi2 = float(np.sum(dev**2))
+    dof = len(t) - 1
+    p = float(stats.chi2.sf(chi2, dof))
+    i = int(np.argmax(np.abs(dev)))
+    out.update(chi2=chi2, dof=dof, p=p, max_dev_se=float(abs(dev[i])),
+               W_max_dev=float(t["W"].iloc[i]), consistent=bool(p >= PLATEAU_P_WARN))
+    return out
 
 
 # ----------------------------------------------------------------------------------------
@@ -377,6 +426,7 @@ class KEstimate:
     seed: int | None = None
     k_mean: float = float("nan")
     k_std: float = float("nan")
+    level: float = ONE_SIGMA  # probability of k_low..k_high
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -386,7 +436,8 @@ def k_from_attenuation(law: AttenuationLaw = PAPER_ATTENUATION, *,
                        thickness_m: float = 28e-3, grain_m: float = 0.4e-3,
                        base: Base | None = None, thickness_err_m: float = 0.0,
                        grain_err_m: float = 0.0, method: str = "linear",
-                       n_draws: int = 100_000, seed: int = 0) -> KEstimate:
+                       n_draws: int = 100_000, seed: int = 0,
+                       level: float = ONE_SIGMA) -> KEstimate:
     """k and its uncertainty from an attenuation law (paper, Sec. 4.2).
 
     Parameters
@@ -410,6 +461,9 @@ def k_from_attenuation(law: AttenuationLaw = PAPER_ATTENUATION, *,
         Monte Carlo draws.
     seed : int
         Seed of the Monte Carlo generator.
+    level : float
+        Probability of the interval k_low..k_high (default 0.6827, one sigma); k_err is one
+        sigma whatever the level (Monte Carlo: half the width of the central 68.27 %).
 
     Returns
     -------
@@ -456,17 +510,19 @@ def k_from_attenuation(law: AttenuationLaw = PAPER_ATTENUATION, *,
         cv = uncertainties.correlated_values(mean, cov, tags=list(names))
         kc = _k_ufloat(*cv, base)
         err = float(kc.std_dev)
-        return KEstimate(k=k0, k_err=err, k_low=k0 - err, k_high=k0 + err, method="linear",
-                         **common)
+        z = float(special.ndtri(0.5 + level / 2))
+        return KEstimate(k=k0, k_err=err, k_low=k0 - z * err, k_high=k0 + z * err,
+                         method="linear", level=level, **common)
     rng = np.random.default_rng(seed)
     draws = rng.multivariate_normal(mean, cov, size=int(n_draws), method="eigh") \
         if np.any(cov) else np.tile(mean, (int(n_draws), 1))
     ok = (draws[:, 0] > 0) & (draws[:, 2] > 0) & (draws[:, 3] > 0)
     d = draws[ok]
     ks = k_from_beta(d[:, 0], d[:, 1], d[:, 2], d[:, 3], base)
-    lo, med, hi = np.percentile(ks, [15.865525393145708, 50.0, 84.1344746068543])
-    return KEstimate(k=float(med), k_err=float((hi - lo) / 2), k_low=float(lo),
-                     k_high=float(hi), method="montecarlo", n_draws=int(n_draws),
+    lo1, med, hi1 = np.percentile(ks, [50 * (1 - ONE_SIGMA), 50.0, 50 * (1 + ONE_SIGMA)])
+    lo, hi = np.percentile(ks, [50 * (1 - level), 50 * (1 + level)])
+    return KEstimate(k=float(med), k_err=float((hi1 - lo1) / 2), k_low=float(lo),
+                     k_high=float(hi), method="montecarlo", level=level, n_draws=int(n_draws),
                      n_discarded=int((~ok).sum()), seed=seed, k_mean=float(ks.mean()),
                      k_std=float(ks.std(ddof=1)), **common)
 
@@ -476,10 +532,16 @@ def k_from_attenuation(law: AttenuationLaw = PAPER_ATTENUATION, *,
 # ----------------------------------------------------------------------------------------
 @dataclass
 class ShotFit:
-    """k fitted from labelled shots with a probit likelihood.
+    """k from labelled shots with a probit likelihood.
 
     P(collapse) = Phi((k alpha_peak - m(theta)) / s), m = g (cos theta - sin theta / tan theta_m),
     s [m/s2] the shot-to-shot scatter of the collapse threshold in effective acceleration.
+
+    ``k_low``..``k_high`` is the central ``level`` interval of k from the likelihood integrated
+    over s and theta_m (:func:`shot_likelihood_k`), in every status; ``k`` is the maximum-
+    likelihood value only where there is one (status 'fit'), NaN where the shots only bound k.
+    ``k95`` is the 95 % interval (central; one-sided, from 0 or to infinity, in status
+    'one_class').
     """
 
     status: str  # 'fit', 'separated', 'one_class', 'too_few'
@@ -487,8 +549,8 @@ class ShotFit:
     n: int
     n_collapse: int
     k: float = float("nan")
-    k_err: float = float("nan")  # linear 1 sigma
-    k_low: float = float("nan")  # 68 % interval: exp(log k +/- sigma_logk) for a fit
+    k_err: float = float("nan")  # linear (Hessian) 1 sigma of the maximum-likelihood fit
+    k_low: float = float("nan")  # central 68 % interval (integrated likelihood)
     k_high: float = float("nan")
     s_mps2: float = float("nan")
     s_err_mps2: float = float("nan")
@@ -497,11 +559,21 @@ class ShotFit:
     loglike: float = float("nan")
     theta_m_deg: float = float("nan")
     k_separating: tuple = (float("nan"), float("nan"))
+    k_median: float = float("nan")
+    level: float = ONE_SIGMA
+    k95: tuple = (float("nan"), float("nan"))
+    interval_method: str = ""
 
     def to_dict(self) -> dict:
         d = asdict(self)
         d["k_separating"] = list(self.k_separating)
+        d["k95"] = list(self.k95)
         return d
+
+    @property
+    def is_bound(self) -> bool:
+        """True where the shots only bound k (no maximum-likelihood value)."""
+        return self.status in ("separated", "one_class")
 
 
 def _separating_interval(alpha, margin, collapse):
@@ -521,10 +593,110 @@ def _separating_interval(alpha, margin, collapse):
     return lo, hi
 
 
+#: Grid of the integrated likelihood: points in k, in s and in theta_m (second, fine pass;
+#: the first, coarse pass over the whole prior range finds where the mass is).
+SHOT_GRID = (160, 24, 11)
+_COARSE_GRID = (48, 16, 7)
+
+
+def _loglike_grid(a, sign, m, k, sg):
+    """log L on the (k, s, theta_m) grid: sum over shots of log Phi(sign (k a - m) / s)."""
+    z = (k[:, None, None, None] * a - m.T[None, None, :, :]) / sg[None, :, None, None]
+    return special.log_ndtr(z * sign).sum(-1)  # (K, S, T)
+
+
+def shot_likelihood_k(alpha_peak_mps2, theta_deg, collapse, theta_m_deg,
+                      g: float = STANDARD_GRAVITY_MPS2, theta_m_err_deg: float | None = None,
+                      grid: tuple = SHOT_GRID) -> dict:
+    """The likelihood of k with s and theta_m integrated out, on a grid.
+
+    L(k) = int int L(k, s, theta_m) pi(s) pi(theta_m) ds dtheta_m, with
+
+    - pi(s) uniform on (0, s_max], s_max = the largest |margin| m(theta) among the shots
+      [m/s2]: a scatter larger than the whole range of thresholds would make every outcome a
+      coin flip, so the data allow no more (and s -> 0, which separated outcomes favour, is
+      weighed by how little of (0, s_max] it occupies instead of being taken as the answer);
+    - pi(theta_m) normal about ``theta_m_deg`` with its standard error (theta_m exact when no
+      error is given, or when theta_m is given per shot);
+    - k uniform on (0, k_max], k_max = 4 x the largest k at which a shot flips.
+
+    Integrating rather than maximising over s is what makes the interval cover: on
+    campaigns from an independent generator the profile-likelihood interval (s maximised)
+    held the true k in only 37-64 % of them, this one in 60-81 % against the nominal 68 %
+    (tests/test_coverage.py, benchmarks/shot_coverage.py).
+
+    Two passes: a coarse grid over three decades of k below k_max finds the range that holds
+    all but 1e-6 of the mass, a fine grid (``grid``: points in k, s, theta_m) integrates it.
+
+    Returns
+    -------
+    dict
+        ``k`` (grid [-]), ``weight`` (posterior mass per grid point, sums to 1), ``s``
+        (grid [m/s2]), ``s_weight``, ``loglike_max`` (the largest log-likelihood on the grid),
+        ``s_max``, ``k_max``.
+    """
+    a = np.asarray(alpha_peak_mps2, float)
+    th = np.asarray(theta_deg, float)
+    y = np.asarray(collapse, bool)
+    sign = np.where(y, 1.0, -1.0)
+    tm_arr = np.broadcast_to(np.asarray(theta_m_deg, float), a.shape)
+    per_shot = np.ndim(theta_m_deg) > 0
+    use_err = (not per_shot and theta_m_err_deg is not None and np.isfinite(theta_m_err_deg)
+               and theta_m_err_deg > 0)
+    m_exact = collapse_margin(th, tm_arr, g)
+    pos = m_exact > 0
+    flip = m_exact[pos] / a[pos]
+    k_max = 4.0 * float(flip.max()) if flip.size else 1.0
+    s_max = max(float(np.max(np.abs(m_exact))), 1e-6)
+
+    def margins(nt):
+        if not use_err:
+            return m_exact[:, None], np.ones(1)
+        offs = np.linspace(-3.5, 3.5, nt) * theta_m_err_deg
+        return (collapse_margin(th[:, None], float(theta_m_deg) + offs[None, :], g),
+                np.exp(-0.5 * (offs / theta_m_err_deg) ** 2))
+
+    def mass(lk_lo, lk_hi, nk, ns, nt):
+        lk = np.linspace(lk_lo, lk_hi, nk)
+        ls = np.linspace(math.log(s_max * 1e-4), math.log(s_max), ns)
+        k, sg = np.exp(lk), np.exp(ls)
+        m, prior_t = margins(nt)
+        logl = _loglike_grid(a, sign, m, k, sg)
+        top = float(logl.max())
+        # log grids weighted to uniform priors in k and s (x d(log x) = dx)
+        joint = np.exp(logl - top) * prior_t[None, None, :] * (k[:, None, None]
+                                                               * sg[None, :, None])
+        return k, sg, joint, top
+
+    lo0, hi0 = math.log(k_max * 1e-3), math.log(k_max)
+    k, _, joint, _ = mass(lo0, hi0, *_COARSE_GRID)
+    wk = joint.sum(axis=(1, 2))
+    c = np.cumsum(wk) / wk.sum()
+    i0 = max(int(np.searchsorted(c, 1e-6)) - 1, 0)
+    i1 = min(int(np.searchsorted(c, 1 - 1e-6)) + 1, len(k) - 1)
+    k, sg, joint, top = mass(math.log(k[i0]), math.log(k[i1]), *grid)
+    wk = joint.sum(axis=(1, 2))
+    ws = joint.sum(axis=(0, 2))
+    return {"k": k, "weight": wk / wk.sum(), "s": sg, "s_weight": ws / ws.sum(),
+            "loglike_max": top, "s_max": s_max, "k_max": k_max}
+
+
+def _quantile(x, w, p):
+    """Quantile p of a distribution given by mass w on the increasing grid x (linear in x
+    between grid points)."""
+    c = np.cumsum(w)
+    c = np.concatenate([[0.0], c / c[-1]])
+    xe = np.concatenate([[x[0] - (x[1] - x[0]) / 2], (x[1:] + x[:-1]) / 2,
+                         [x[-1] + (x[-1] - x[-2]) / 2]])
+    return float(np.interp(p, c, xe))
+
+
 def fit_k_from_shots(alpha_peak_mps2, theta_deg, collapse, theta_m_deg,
                      g: float = STANDARD_GRAVITY_MPS2,
-                     theta_m_err_deg: float | None = None) -> ShotFit:
-    """Fit k (and the threshold scatter s) to labelled shots, with lmfit.
+                     theta_m_err_deg: float | None = None,
+                     level: float = ONE_SIGMA) -> ShotFit:
+    """k (and the threshold scatter s) from labelled shots: maximum likelihood (lmfit) where
+    the likelihood has a maximum, and in every status an interval that covers.
 
     Parameters
     ----------
@@ -540,21 +712,28 @@ def fit_k_from_shots(alpha_peak_mps2, theta_deg, collapse, theta_m_deg,
         Gravitational acceleration [m/s2].
     theta_m_err_deg : float, optional
         Standard error of a scalar ``theta_m_deg`` [deg]. When given, theta_m is a third,
-        nuisance parameter of the fit, constrained by the Gaussian term
-        ((theta_m - theta_m_deg) / theta_m_err_deg)^2 in -2 log L, so its uncertainty is
-        propagated into k (without it the interval of k is too narrow: a 0.2 deg error on
-        theta_m moves the threshold near theta_m by ~0.04 m/s2, as much as the scatter).
+        nuisance parameter, constrained by the Gaussian term
+        ((theta_m - theta_m_deg) / theta_m_err_deg)^2 in -2 log L (maximum likelihood) and
+        integrated over with that weight (the interval), so its uncertainty is propagated
+        into k: a 0.2 deg error on theta_m moves the threshold near theta_m by ~0.04 m/s2, as
+        much as the scatter.
+    level : float
+        Probability of the interval k_low..k_high (default one sigma, 0.6827).
 
     Returns
     -------
     ShotFit
-        ``status == 'fit'``: maximum-likelihood k and s, fitted in log k and log s with the
-        covariance from the Hessian of the log-likelihood (lmfit + numdifftools); the 68 %
-        interval of k is exp(log k +/- sigma); k_err is the linear 1 sigma.
-        ``'separated'``: the two outcomes are perfectly separated by the boundary, so the
-        likelihood has no finite maximum (s -> 0); k is only bounded to ``k_separating`` and
-        reported as the geometric middle of that interval, with no error bar.
-        ``'one_class'`` / ``'too_few'``: not identifiable.
+        ``k_low``..``k_high``: the central ``level`` interval of the likelihood integrated
+        over s and theta_m (:func:`shot_likelihood_k`), in statuses 'fit', 'separated' and
+        'one_class' alike.
+        ``status == 'fit'``: also the maximum-likelihood k and s, fitted in log k and log s,
+        with the linear (Hessian) errors k_err, s_err (lmfit + numdifftools).
+        ``'separated'``: the outcomes are perfectly separated by the boundary, so the
+        likelihood has no finite maximum (s -> 0): ``k`` is NaN, ``k_separating`` the interval
+        of k that classifies every shot right, and ``bound_95`` the one-sided 95 % bounds.
+        ``'one_class'``: every shot has the same outcome: k is bounded on one side only
+        (``bound_95``; the 68 % interval runs from 0 or to the grid's end).
+        ``'too_few'``: fewer than 3 shots.
     """
     a = np.asarray(alpha_peak_mps2, float)
     th = np.asarray(theta_deg, float)
@@ -567,20 +746,37 @@ def fit_k_from_shots(alpha_peak_mps2, theta_deg, collapse, theta_m_deg,
                        theta_m_deg=tm_report)
     m = collapse_margin(th, tm, g)
     lo, hi = _separating_interval(a, m, y)
+    post = shot_likelihood_k(a, th, y, theta_m_deg, g, theta_m_err_deg)
+    p_lo, p_hi = 0.5 - level / 2, 0.5 + level / 2
+    k_low = _quantile(post["k"], post["weight"], p_lo)
+    k_high = _quantile(post["k"], post["weight"], p_hi)
+    k_med = _quantile(post["k"], post["weight"], 0.5)
+    method = ("likelihood integrated over s (uniform on (0, "
+              f"{post['s_max']:.3g}] m/s2)" + (" and theta_m" if theta_m_err_deg else "")
+              + f", central {level:.1%}")
+    k95 = (_quantile(post["k"], post["weight"], 0.025),
+           _quantile(post["k"], post["weight"], 0.975))
+    common = dict(k_low=k_low, k_high=k_high, k_median=k_med, level=level,
+                  interval_method=method, theta_m_deg=tm_report)
     if nc == 0 or nc == n:
         word = "crater" if nc == 0 else "collapse"
-        return ShotFit("one_class", f"every shot is a {word}: k is only bounded, to "
-                       f"({lo:.3g}, {hi:.3g})", n, nc, k_separating=(lo, hi),
-                       theta_m_deg=tm_report)
+        if nc == 0:  # every shot held: k is bounded above
+            k95 = (0.0, _quantile(post["k"], post["weight"], 0.95))
+            k_low, k_high = 0.0, _quantile(post["k"], post["weight"], level)
+            text = f"k < {k95[1]:.3g} (95 %)"
+        else:  # every shot collapsed: bounded below
+            k95 = (_quantile(post["k"], post["weight"], 0.05), math.inf)
+            k_low, k_high = _quantile(post["k"], post["weight"], 1 - level), math.inf
+            text = f"k > {k95[0]:.3g} (95 %)"
+        common.update(k_low=k_low, k_high=k_high)
+        return ShotFit("one_class", f"every shot is a {word}: k is bounded on one side only, "
+                       f"{text}", n, nc, k_separating=(lo, hi), k95=k95, **common)
     if lo < hi:
-        k_mid = math.sqrt(lo * hi) if lo > 0 else hi / 2
-        pred = predicts_collapse(a, th, tm, k_mid, g)
         return ShotFit("separated", f"the outcomes are perfectly separated: every k in "
                        f"({lo:.4g}, {hi:.4g}) classifies all {n} shots right; the likelihood "
                        "has no finite maximum (scatter -> 0), so k is bounded, not fitted",
-                       n, nc, k=k_mid, k_low=lo, k_high=hi,
-                       misclassification_rate=float(np.mean(pred != y)),
-                       s_mps2=0.0, k_separating=(lo, hi), theta_m_deg=tm_report)
+                       n, nc, misclassification_rate=0.0, k_separating=(lo, hi),
+                       k95=k95, **common)
 
     nuisance = theta_m_err_deg is not None and np.ndim(theta_m_deg) == 0 \
         and np.isfinite(theta_m_err_deg) and theta_m_err_deg > 0
@@ -637,11 +833,9 @@ def fit_k_from_shots(alpha_peak_mps2, theta_deg, collapse, theta_m_deg,
                 if p.vary and (np.isclose(p.value, p.min) or np.isclose(p.value, p.max))]
     if at_bound:
         msg += f"; warning: {at_bound} at a bound"
-    if nuisance:
-        tm = res.params["theta_m"].value
-    pred = predicts_collapse(a, th, tm, k, g)
-    return ShotFit("fit", msg, n, nc, k=k, k_err=k * sig_k, k_low=k * math.exp(-sig_k),
-                   k_high=k * math.exp(sig_k), s_mps2=s, s_err_mps2=s * sig_s,
+    tm_fit = res.params["theta_m"].value if nuisance else tm
+    pred = predicts_collapse(a, th, tm_fit, k, g)
+    common["theta_m_deg"] = float(np.mean(tm_fit))
+    return ShotFit("fit", msg, n, nc, k=k, k_err=k * sig_k, s_mps2=s, s_err_mps2=s * sig_s,
                    corr_logk_logs=corr, misclassification_rate=float(np.mean(pred != y)),
-                   loglike=float(-0.5 * res.chisqr), theta_m_deg=float(np.mean(tm)),
-                   k_separating=(lo, hi))
+                   loglike=float(-0.5 * res.chisqr), k_separating=(lo, hi), k95=k95, **common)

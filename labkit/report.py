@@ -1,8 +1,9 @@
 """The HTML report of a campaign: both phase diagrams, example waveforms, tables, provenance.
 
 ``write_report`` writes into one folder (atomically, file by file):
-``index.html`` (self-contained: figures embedded as PNG), the figures as PNG and SVG,
-``k.json``, and the tables as CSV (shots, manifest, theta_m per W, conditions, k budget).
+``index.html`` (the figures embedded as PNG), the figures as PNG and SVG, ``shots/RUN_ID.png``
+(one small plot per shot, linked from the per-shot table), ``k.json``, and the tables as CSV
+(shots, manifest, theta_m per W, conditions, k budget).
 """
 
 from __future__ import annotations
@@ -20,9 +21,15 @@ import numpy as np
 import pandas as pd
 
 from . import __version__
-from .analysis import Analysis
+from .analysis import Analysis, k_shots_text
 from .atomic import atomic_write_text
-from .figures import alpha_theta_diagram, save_figure, theta_w_diagram, waveform_figure
+from .figures import (
+    alpha_theta_diagram,
+    save_figure,
+    shot_figures,
+    theta_w_diagram,
+    waveform_figure,
+)
 from .reduce import FLAG_DESCRIPTIONS
 
 __all__ = ["write_report", "k_summary", "versions"]
@@ -69,14 +76,49 @@ def k_summary(a: Analysis) -> dict:
     })
 
 
+def _all_shots(ing):
+    """(run_id, Trace, PeakResult, outcome) of every accepted shot, read and reduced again
+    (the same parameters, so the same numbers as in shots.csv)."""
+    from .campaign import _read_one
+    from .reduce import reduce_trace
+
+    root = ing.campaign.root
+    for r in ing.shots.itertuples():
+        _, tr = _read_one(root, r.waveform, ing.campaign.setup)
+        yield r.run_id, tr, reduce_trace(tr, ing.params), r.outcome
+
+
 def _png_b64(fig_paths) -> str:
     png = next(p for p in fig_paths if p.suffix == ".png")
     return base64.b64encode(png.read_bytes()).decode("ascii")
 
 
-def _table(df: pd.DataFrame, floatfmt="{:.4g}") -> str:
+def readable(x) -> str:
+    """A number for reading: 4 significant digits, plain notation for everyday magnitudes
+    (50000 -> '50000', 0.0339 -> '0.0339', 2.5e-07 -> '2.5e-07')."""
+    if isinstance(x, str):
+        return x
+    if x is None or (isinstance(x, float) and not np.isfinite(x)):
+        return "" if x is None or np.isnan(x) else ("inf" if x > 0 else "-inf")
+    x = float(x)
+    if x == int(x) and abs(x) < 1e7:
+        return f"{int(x)}"
+    if 1e-3 <= abs(x) < 1e6:
+        return f"{x:.4g}" if abs(x) < 1e4 else f"{x:.0f}"
+    return f"{x:.3g}"
+
+
+def _table(df: pd.DataFrame) -> str:
     return df.to_html(index=False, escape=True, border=0, classes="t",
-                      float_format=lambda x: floatfmt.format(x), na_rep="")
+                      float_format=readable, na_rep="")
+
+
+def _rate(hz: float) -> str:
+    """A sampling rate for reading: 50 kS/s, 100 S/s."""
+    for f, unit in ((1e6, "MS/s"), (1e3, "kS/s"), (1.0, "S/s")):
+        if hz >= f:
+            return f"{hz / f:.4g} {unit}"
+    return f"{hz:.3g} S/s"
 
 
 def _csv(df: pd.DataFrame) -> str:
@@ -116,6 +158,7 @@ def write_report(a: Analysis, out_dir, *, title: str | None = None, command: str
                      out / "phase_alpha_theta")
     examples = [(rid, ex.trace, ex.result, ex.outcome) for rid, ex in ing.examples.items()]
     f3 = save_figure(waveform_figure(examples), out / "waveforms") if examples else None
+    shot_figures(_all_shots(ing), out / "shots")
     # tables
     budget = pd.DataFrame([{"input": n, "share_of_variance": 0.0 if abs(v) < 1e-12 else v,
                             "dk_dx": a.k_linear.partials.get(n)}
@@ -125,9 +168,13 @@ def write_report(a: Analysis, out_dir, *, title: str | None = None, command: str
          "k_err": a.k_linear.k_err, "k_low": a.k_linear.k_low, "k_high": a.k_linear.k_high},
         {"estimate": f"attenuation law, Monte Carlo ({a.k_mc.n_draws} draws, median)",
          "k": a.k_mc.k, "k_err": a.k_mc.k_err, "k_low": a.k_mc.k_low, "k_high": a.k_mc.k_high},
-        {"estimate": f"fitted from {a.shot_fit.n} shots ({a.shot_fit.status})",
-         "k": a.shot_fit.k, "k_err": a.shot_fit.k_err, "k_low": a.shot_fit.k_low,
-         "k_high": a.shot_fit.k_high},
+        {"estimate": (f"fitted from {a.shot_fit.n} shots (maximum likelihood)"
+                      if a.shot_fit.status == "fit" else
+                      f"bounded by {a.shot_fit.n} shots ({a.shot_fit.status}: a bound, no "
+                      "point value)"),
+         "k": a.shot_fit.k if a.shot_fit.status == "fit" else "bound",
+         "k_err": a.shot_fit.k_err if a.shot_fit.status == "fit" else "",
+         "k_low": a.shot_fit.k_low, "k_high": a.shot_fit.k_high},
         {"estimate": "paper (Takizawa et al.)", "k": 0.034, "k_err": 0.013, "k_low": 0.021,
          "k_high": 0.047},
     ])
@@ -143,22 +190,52 @@ def write_report(a: Analysis, out_dir, *, title: str | None = None, command: str
     paths["k.json"] = out / "k.json"
 
     rejected = ing.manifest[ing.manifest["status"] == "rejected"]
+    used = set(a.fit_shots["run_id"])
     flagged = ing.shots[ing.shots["flags"].fillna("") != ""]
     fit = a.shot_fit
     fit_box = "ok" if fit.status == "fit" else "warn"
-    fit_text = html.escape(fit.message)
+    fit_text = html.escape(k_shots_text(fit)) + "."
     if fit.status == "fit":
-        fit_text += (f". k = {fit.k:.4f} (68 % interval {fit.k_low:.4f} - {fit.k_high:.4f}), "
-                     f"threshold scatter s = {fit.s_mps2:.3g} +/- {fit.s_err_mps2:.2g} m/s2, "
-                     f"misclassified {fit.misclassification_rate:.1%} of {fit.n} shots.")
-    elif fit.status == "separated":
-        fit_text += f". Misclassified: {fit.misclassification_rate:.1%}."
+        fit_text += (f" Misclassified {fit.misclassification_rate:.1%} of {fit.n} shots; "
+                     f"s = {readable(fit.s_mps2)} +/- {readable(fit.s_err_mps2)} m/s2.")
+    fit_text += f" Interval: {html.escape(fit.interval_method)}."
     agree = ""
     if fit.status == "fit" and np.isfinite(fit.k):
         d = abs(np.log(fit.k) - np.log(a.k_linear.k))
         sig = np.hypot(np.log(fit.k_high / fit.k), a.k_linear.k_err / a.k_linear.k)
         agree = (f"<p>Shots against attenuation law: |ln k_shots - ln k_att| = {d:.3f}, "
                  f"{d / sig:.1f} combined sigma.</p>")
+    elif fit.is_bound:
+        inside = fit.k_low <= a.k_linear.k <= fit.k_high
+        agree = (f"<p>The attenuation law's k = {a.k_linear.k:.4f} lies "
+                 f"{'inside' if inside else 'outside'} the {fit.level:.0%} bound from the "
+                 "shots.</p>")
+    cons = a.plateau.get("consistency", {})
+    if cons.get("dof"):
+        cons_text = (f"Plateau consistency ({a.w_range[0]:g} &le; W &le; {a.w_range[1]:g}, "
+                     f"{cons['n_W_tested']} water contents): &chi;<sup>2</sup> = "
+                     f"{cons['chi2']:.2f} for {cons['dof']} degrees of freedom, p = "
+                     f"{cons['p']:.2g}; the largest deviation is {cons['max_dev_se']:.1f} "
+                     f"standard errors (W = {cons['W_max_dev']:g}). "
+                     + ("The per-W means agree with one plateau value." if cons["consistent"]
+                        else "<b>The per-W means do not agree with one plateau value.</b>"))
+    else:
+        cons_text = ("Plateau consistency: fewer than two water contents with repeated "
+                     "measurements in the range; not tested.")
+    shot_rows = "".join(
+        f"<tr><td><a href='shots/{html.escape(str(r.run_id))}.png'>"
+        f"{html.escape(str(r.run_id))}</a></td><td>{readable(r.W)}</td>"
+        f"<td>{readable(r.theta_deg)}</td><td>{readable(r.alpha_peak_mps2)}</td>"
+        f"<td>{html.escape(str(r.outcome))}</td><td>{readable(r.snr)}</td>"
+        f"<td>{html.escape(str(r.flags or ''))}</td>"
+        f"<td>{'yes' if r.run_id in used else 'no'}</td></tr>"
+        for r in ing.shots.itertuples())
+    tm_rule = ("plateau mean (a nuisance parameter constrained by its standard error)"
+               if a.theta_m_mode == "plateau" else
+               "interpolated &theta;<sub>m</sub>(W) of each shot, taken as exact")
+    shot_table = ("<table class='t'><tr><th>run_id (plot)</th><th>W</th><th>&theta; [deg]</th>"
+                  "<th>&alpha;<sub>peak</sub> [m/s&sup2;]</th><th>outcome</th><th>SNR</th>"
+                  "<th>flags</th><th>in the k fit</th></tr>" + shot_rows + "</table>")
     notes = "".join(f"<p class='warn'>{html.escape(n)}</p>" for n in a.notes)
     hashes = pd.DataFrame([{"file": k, "sha256": v} for k, v in ing.campaign.hashes.items()])
     params = pd.DataFrame([{"parameter": k, "value": str(v)}
@@ -167,19 +244,19 @@ def write_report(a: Analysis, out_dir, *, title: str | None = None, command: str
     flag_rows = "".join(f"<li><code>{k}</code>: {html.escape(v)}</li>"
                         for k, v in FLAG_DESCRIPTIONS.items())
     setup_tbl = pd.DataFrame([
-        ("grain diameter d_g [mm]", setup.grain_diameter_m * 1e3),
-        ("layer thickness Z [mm]", setup.layer_thickness_m * 1e3),
-        ("Z / d_g [-]", a.k_linear.z_tilde),
+        ("grain diameter d_g [mm]", readable(setup.grain_diameter_m * 1e3)),
+        ("layer thickness Z [mm]", readable(setup.layer_thickness_m * 1e3)),
+        ("Z / d_g [-]", readable(a.k_linear.z_tilde)),
         ("base", a.base.describe()),
         ("projectile D [mm], mass [g]", f"{setup.projectile_diameter_m * 1e3:g}, "
                                          f"{setup.projectile_mass_kg * 1e3:g}"),
         ("impact speed V [m/s]", f"{setup.impact_speed_mps:g} +/- {setup.impact_speed_err_mps:g}"),
-        ("g [m/s2]", g), ("sampling rate [Hz]", setup.sampling_rate_hz),
+        ("g [m/s2]", readable(g)), ("sampling rate", _rate(setup.sampling_rate_hz)),
     ], columns=["quantity", "value"])
     title = title or f"labkit report: {setup.name}"
     waves = (f"<figure><img src='data:image/png;base64,{_png_b64(f3)}' alt='example waveforms'>"
              "<figcaption>Example shots (the paper's Fig. 2b): green band, baseline window; "
-             "orange line, detected onset; red triangle, alpha_peak.</figcaption></figure>"
+             "orange line, detected onset; red triangle, &alpha;<sub>peak</sub>.</figcaption></figure>"
              if f3 else "<p>No waveform was accepted.</p>")
     n_acc = int((ing.manifest["kind"] == "waveform").sum() - len(rejected[rejected.kind == "waveform"]))
     body = f"""<!doctype html><html lang="en"><head><meta charset="utf-8">
@@ -190,50 +267,63 @@ def write_report(a: Analysis, out_dir, *, title: str | None = None, command: str
 {datetime.now(timezone.utc).strftime('%Y-%m-%d %H:%M UTC')} by labkit {__version__}.</p>
 <p class="big">k from the attenuation law: <b>{a.k_linear.k:.4f} +/- {a.k_linear.k_err:.4f}</b>
 (linear); Monte Carlo median {a.k_mc.k:.4f}, 68 % interval [{a.k_mc.k_low:.4f}, {a.k_mc.k_high:.4f}].
-theta_m plateau ({a.w_range[0]:g} &le; W &le; {a.w_range[1]:g}):
-<b>{a.plateau['mean_deg']:.2f} +/- {a.plateau['sem_deg']:.2f} deg</b> (n = {a.plateau['n']}).</p>
+&theta;<sub>m</sub> plateau ({a.w_range[0]:g} &le; W &le; {a.w_range[1]:g}):
+<b>{a.plateau['mean_deg']:.2f} +/- {a.plateau['sem_deg']:.2f} deg</b> (n = {a.plateau['n']}).
+k from the shots: <b>{html.escape(k_shots_text(fit))}</b>.</p>
 {notes}
 <h2>Phase diagrams</h2>
 <div class="fig">
 <figure><img src="data:image/png;base64,{_png_b64(f1)}" alt="theta-W phase diagram">
-<figcaption>Outcome of each condition in theta-W space (the paper's Fig. 2a): circles crater,
+<figcaption>Outcome of each condition in &theta;-W space (the paper's Fig. 2a): circles crater,
 crosses collapse, triangles coexistence (both outcomes among its shots); marker size grows with
-the number of shots. Diamonds: theta_m(W), mean +/- standard error.</figcaption></figure>
-<figure style="flex:0 1 340px"><figcaption><b>Reading the diagrams.</b> Collapse needs theta close
-to theta_m: the block model puts the boundary at alpha_peak = (g/k) sin(theta_m - theta) /
-sin(theta_m), which for k &lt;&lt; 1 rises steeply below theta_m (right panel below). With k = 1
-(black) most craters would be collapses; the attenuation law's k (red) and the k fitted from the
-shots (blue) should both separate the crosses from the circles.</figcaption></figure>
+the number of shots. Diamonds: &theta;<sub>m</sub>(W), mean &plusmn; standard error.</figcaption></figure>
+<figure style="flex:0 1 340px"><figcaption><b>Reading the diagrams.</b> Collapse needs &theta; close
+to &theta;<sub>m</sub>: the block model puts the boundary at &alpha;<sub>peak</sub> = (g/k) sin(&theta;<sub>m</sub> &minus; &theta;) /
+sin &theta;<sub>m</sub>, which for k &lt;&lt; 1 rises steeply below &theta;<sub>m</sub> (right panel below). With k = 1
+(black) most craters would be collapses; the attenuation law's k (red) and the k from the
+shots (blue: a dashed line where fitted, a hatched band where the shots only bound it) should both separate the crosses from the circles.</figcaption></figure>
 </div><div class="fig">
 <figure style="flex:1 1 100%"><img src="data:image/png;base64,{_png_b64(f2)}" alt="alpha_peak-theta phase diagram">
-<figcaption>alpha_peak against theta for {a.w_range[0]:g} &le; W &le; {a.w_range[1]:g} (the
+<figcaption>&alpha;<sub>peak</sub> against &theta; for {a.w_range[0]:g} &le; W &le; {a.w_range[1]:g} (the
 paper's Fig. 2c). Black: block-model boundary with k = 1; red: k from the attenuation law with
-its 68 % band (dotted); blue dashed: k fitted from these shots; vertical dashed: the plateau
-theta_m. Above a boundary the model predicts collapse.</figcaption></figure>
+its 68 % band (dotted); blue dashed: k fitted from these shots (or hatched: the range they bound it to); vertical dashed: the plateau
+&theta;<sub>m</sub>. Above a boundary the model predicts collapse.</figcaption></figure>
 </div>
 <h2>Example waveforms</h2><div class="fig">{waves}</div>
 <h2>Calibrated collapse model: k</h2>
 {_table(k_table)}
-<p>k = mean of exp(-beta r~^2) over the base with beta = beta0 Z~^-gamma2 at Z~ =
-{a.k_linear.z_tilde:.4g} (beta = {a.k_linear.beta:.4g}); alpha0 and gamma1 cancel out.
+<p>k = mean of exp(&minus;&beta; r&#771;&sup2;) over the base with &beta; = &beta;<sub>0</sub> Z&#771;<sup>&minus;&gamma;<sub>2</sub></sup> at Z&#771; =
+{a.k_linear.z_tilde:.4g} (&beta; = {a.k_linear.beta:.4g}); &alpha;<sub>0</sub> and &gamma;<sub>1</sub> cancel out.
 Attenuation parameters: {html.escape(a.law.source)}.</p>
 <h3>Error budget (linear propagation)</h3>
 {_table(budget)}
-<p>Correlation of beta0 and gamma2: {a.k_linear.inputs.get("corr_beta0_gamma2", 0.0):+.3f}
+<p>Correlation of &beta;<sub>0</sub> and &gamma;<sub>2</sub>: {a.k_linear.inputs.get("corr_beta0_gamma2", 0.0):+.3f}
 (from a fit's covariance the two are usually strongly correlated; then each share alone exceeds
 100 % and the correlation term takes most of it back).
 dk_dx is per unit of the input (SI: per metre for thickness_m and grain_m).
-Shares of var(k) from each input (dk/dx_i sigma_i)^2 / var(k); "correlations" is the share of
-the cross terms. The paper quotes +/- 0.013: it also folds in theta_m's uncertainty, which here
+Shares of var(k) from each input (&part;k/&part;x<sub>i</sub> &sigma;<sub>i</sub>)&sup2; / var(k); "correlations" is the share of
+the cross terms. The paper quotes +/- 0.013: it also folds in &theta;<sub>m</sub>'s uncertainty, which here
 enters the boundary, not k.</p>
 <h3>k from the shots alone</h3>
 <p class="{fit_box}">{fit_text}</p>{agree}
-<p>Model: P(collapse) = Phi((k alpha_peak - g (cos theta - sin theta / tan theta_m)) / s),
-theta_m = {fit.theta_m_deg:.2f} deg, fitted by maximum likelihood (lmfit, covariance from the
-Hessian); the 68 % interval of k is exp(ln k +/- sigma).</p>
-<h2>theta_m(W)</h2>
+<p>Model: P(collapse) = &Phi;((k &alpha;<sub>peak</sub> &minus; g (cos &theta; &minus; sin &theta; / tan &theta;<sub>m</sub>)) / s),
+&theta;<sub>m</sub> = {fit.theta_m_deg:.2f} deg. Where the likelihood has a maximum, k and s are
+fitted by maximum likelihood (lmfit); in every case the interval of k is the central
+{fit.level:.0%} of the likelihood integrated over the scatter s (uniform prior on (0, s<sub>max</sub>],
+s<sub>max</sub> the largest margin among the shots) and over &theta;<sub>m</sub> (its standard
+error): on campaigns from an independent generator this interval holds the true k at its level,
+separated campaigns included, where a profile-likelihood interval (s maximised) held it in only
+37-64 % (tests/test_coverage.py).</p>
+<h2>&theta;<sub>m</sub>(W)</h2>
 {_table(a.theta_m_tbl)}
-<p>Between measured W, theta_m is interpolated linearly; beyond them it is held constant.</p>
+<p>{cons_text}</p>
+<p>Between measured W, &theta;<sub>m</sub> is interpolated linearly; beyond them it is held
+constant. The shot fit used the {tm_rule}.</p>
+<h2>Every shot</h2>
+<p>Each run_id links to a plot of its record around the onset (baseline window green, onset
+orange, &alpha;<sub>peak</sub> red); "in the k fit" says whether the shot entered it (W range,
+flags).</p>
+{shot_table}
 <h2>Rejected inputs</h2>
 {_table(rejected) if len(rejected) else "<p class='ok'>None: every input was accepted.</p>"}
 <h2>Flagged shots</h2>

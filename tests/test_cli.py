@@ -79,9 +79,35 @@ def test_k_montecarlo_and_attenuation_file(tmp_path, capsys):
     assert d["k_low"] < d["k"] < d["k_high"]
 
 
-def test_k_needs_parameters(capsys):
-    assert main(["k"]) == 2
-    assert "--beta0" in capsys.readouterr().err
+def test_k_without_parameters_uses_the_papers_law(capsys):
+    assert main(["k"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("k = 0.03393 +/- 0.00885") and "Takizawa" in out
+
+
+@pytest.mark.parametrize("args,msg", [
+    (["--attenuation", "a.json", "--beta0", "0.3"],
+     "give either --attenuation FILE or --beta0, not both"),
+    (["--beta0", "0.3"], "--beta0 needs --gamma2 too"),
+    (["--base-mm", "98*148"], "did you mean '98x148'?"),
+    (["--thickness-mm", "-28"], "--thickness-mm: expected > 0 mm, got -28"),
+    (["--grain-mm", "0"], "--grain-mm: expected > 0 mm, got 0"),
+    (["--method", "montecarlo", "--draws", "500"],
+     "--draws 500 is too few for a 0.6827 interval"),
+    (["--method", "montecarlo", "--draws", "500", "--level", "0.95"], "use --draws 40000"),
+    (["--impact-mm", "60,0"], "--impact-mm 60,0 lies outside the base"),
+])
+def test_k_usage_errors_speak_the_users_units(args, msg, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    AttenuationLaw.from_errors(0.33, 0.05, 1.36, 0.05).write_json(tmp_path / "a.json")
+    try:
+        rc = main(["k", *args])
+    except SystemExit as exc:  # argparse's own type errors
+        rc = exc.code
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert msg in err, err
+    assert "thickness_m" not in err and "Traceback" not in err
 
 
 def test_k_disc_and_offcentre(capsys):
@@ -150,3 +176,82 @@ def test_demo_runs_end_to_end(tmp_path):
     k = json.loads((tmp_path / "demo" / "k.json").read_text())
     assert k["k_shots"]["status"] in ("fit", "separated")
     assert np.isfinite(k["k_shots"]["k"])
+
+
+def test_pick_several_files_and_globs(tmp_path, rng, capsys):
+    for i, A in enumerate((5.0, 9.0)):
+        t, x = synth_waveform(A, 7e-3, SynthConfig(duration_s=0.05), rng)
+        write_lab_csv(tmp_path / f"s{i}.csv", t, x)
+    (tmp_path / "bad.csv").write_text("time_s,accel_mps2\n0,1\n")
+    assert main(["pick", str(tmp_path / "s*.csv"), "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert [round(x["alpha_peak_mps2"]) for x in d] == [5, 9]
+    assert d[0]["file"].endswith("s0.csv")
+    # one bad among good ones: the good ones are still reduced, exit 1, the bad one named
+    rc = main(["pick", str(tmp_path / "s0.csv"), str(tmp_path / "bad.csv"),
+               str(tmp_path / "none*.mseed")])
+    assert rc == 1
+    cap = capsys.readouterr()
+    assert "alpha_peak = 5" in cap.out
+    assert "bad.csv" in cap.err and "no file matches this pattern" in cap.err
+    assert "1 trace(s) reduced, 2 rejected" in cap.err
+
+
+def _six_shot_campaign(root, theta_m_rows):
+    from tests.test_ingest import GOOD_TOML, _good_csv
+
+    (root / "waveforms").mkdir(parents=True)
+    (root / "campaign.toml").write_text(GOOD_TOML)
+    rows = ["run_id,W,theta_deg,outcome,waveform"]
+    for i, (w, th, out) in enumerate([(0.0049, 60, "crater"), (0.0049, 62, "crater"),
+                                      (0.0049, 64, "collapse"), (0.0049, 66, "collapse"),
+                                      (0.01, 60, "crater"), (0.01, 67, "collapse")]):
+        (root / "waveforms" / f"s{i}.csv").write_text(_good_csv(seed=i, A=6.0 + i))
+        rows.append(f"S{i},{w},{th},{out},waveforms/s{i}.csv")
+    (root / "runs.csv").write_text("\n".join(rows) + "\n")
+    (root / "theta_m.csv").write_text("W,theta_m_deg\n" + "".join(f"{w},{t}\n" for w, t in
+                                                                  theta_m_rows))
+    return root
+
+
+def test_report_says_what_the_w_range_excludes(tmp_path, capsys):
+    tm = [(0.0049, 66.0), (0.0049, 66.4), (0.01, 68.2), (0.01, 68.6), (0.02, 68.4), (0.02, 68.3)]
+    root = _six_shot_campaign(tmp_path / "six", tm)
+    assert main(["report", str(root), "--out", str(tmp_path / "r"), "--draws", "10000",
+                 "--quiet"]) == 0
+    cap = capsys.readouterr()
+    assert "4 of 6 shots (W = 0.0049) lie outside the plateau range 0.0069 <= W <= 0.02" in cap.err
+    assert "k from the shots uses 2 of the 6 shots" in cap.err
+    html = (tmp_path / "r" / "index.html").read_text()
+    assert "4 of 6 shots (W = 0.0049) lie outside" in html
+    assert html.count("<a href='shots/") == 6 and (tmp_path / "r" / "shots" / "S0.png").exists()
+    # the range is an option: with it widened every shot counts
+    assert main(["report", str(root), "--out", str(tmp_path / "r2"), "--draws", "10000",
+                 "--quiet", "--w-range", "0.004,0.02", "--theta-m", "interpolate"]) == 0
+    cap = capsys.readouterr()
+    assert "lie outside" not in cap.err and "uses 6 of the 6 shots" in cap.err
+    assert "interpolated linearly" in cap.err
+
+
+def test_inconsistent_plateau_is_warned(tmp_path, capsys):
+    # per-W means 66.2, 68.4, 68.35 with standard errors ~0.2: ~10 s.e. apart
+    tm = [(0.0069, 66.0), (0.0069, 66.4), (0.0069, 66.2), (0.01, 68.2), (0.01, 68.6),
+          (0.01, 68.4), (0.02, 68.4), (0.02, 68.3), (0.02, 68.35)]
+    root = _six_shot_campaign(tmp_path / "tilt", tm)
+    assert main(["report", str(root), "--out", str(tmp_path / "r"), "--draws", "10000",
+                 "--quiet", "--w-range", "0.004,0.02"]) == 0
+    err = capsys.readouterr().err
+    assert "theta_m is not flat over 0.004 <= W <= 0.02" in err and "chi2 =" in err
+    assert "use --theta-m interpolate" in err
+
+
+def test_separated_shots_are_printed_as_a_bound(tmp_path, capsys):
+    tm = [(0.01, 68.2), (0.01, 68.6), (0.02, 68.4), (0.02, 68.3)]
+    root = _six_shot_campaign(tmp_path / "sep", tm)
+    assert main(["report", str(root), "--out", str(tmp_path / "r"), "--draws", "10000",
+                 "--quiet", "--w-range", "0.004,0.02", "--theta-m", "interpolate"]) == 0
+    out = capsys.readouterr().out
+    line = next(ln for ln in out.splitlines() if "k from the shots" in ln)
+    assert " < k < " in line and "a bound" in line, line
+    k = json.loads((tmp_path / "r" / "k.json").read_text())["k_shots"]
+    assert k["status"] == "separated" and k["k"] is None

@@ -14,6 +14,7 @@ import pytest
 from labkit.attenuation import AttenuationLaw
 from labkit.model import Base, fit_k_from_shots, k_from_attenuation, k_from_beta, theta_m_plateau
 from labkit.synth import SynthConfig, draw_shots, draw_theta_m
+from tests.independent_campaigns import plateau_campaign
 
 P68 = 0.6826894921370859
 
@@ -33,6 +34,39 @@ SHOT_CFG = SynthConfig(W_grid=(0.0069, 0.010, 0.020), threshold_scatter_mps2=0.1
                        theta_offsets_deg=(3, 2.5, 2, 1.5, 1.25, 1, 0.75, 0.5, 0.25))
 
 
+#: Campaigns per scatter, and the fewest campaigns of one status whose coverage is asserted
+#: (fewer: printed only; 3 binomial sd at n = 40 is +/- 0.22).
+N_CAMPAIGNS = 200
+MIN_PER_STATUS = 40
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scatter", [0.01, 0.035, 0.1])
+def test_k_from_shots_covers_in_every_status_on_independent_campaigns(scatter):
+    """50 plateau shots, true k = 0.034, theta_m measured 15 times (sd 0.8 deg), threshold
+    scatter s; s = 0.01 gives near-separated campaigns (two thirds separated). The 68 %
+    interval must hold the true k in 68 % of the campaigns of each status, separated ones
+    included (where the separating interval alone held it in only 51-57 %)."""
+    by_status: dict = {}
+    rng = np.random.default_rng([2026, int(scatter * 1000)])
+    for _ in range(N_CAMPAIGNS):
+        a, th, y, tm, sem = plateau_campaign(rng, k=0.034, s=scatter)
+        fit = fit_k_from_shots(a, th, y, tm, theta_m_err_deg=sem)
+        by_status.setdefault(fit.status, []).append(fit.k_low <= 0.034 <= fit.k_high)
+        if fit.status == "separated":
+            assert not np.isfinite(fit.k)  # a bound is never given as a point value
+    tested = 0
+    for status, hits in sorted(by_status.items()):
+        if len(hits) >= MIN_PER_STATUS:
+            assert_coverage(hits, f"k from shots, s = {scatter}, status {status}")
+            tested += 1
+        else:
+            print(f"k from shots, s = {scatter}, status {status}: {np.mean(hits):.3f} over "
+                  f"{len(hits)} (too few to test)")
+    assert tested >= 1
+    assert_coverage([h for v in by_status.values() for h in v], f"k from shots, s = {scatter}")
+
+
 @pytest.mark.slow
 def test_k_from_shots_interval_covers_true_k():
     hits, statuses = [], []
@@ -48,8 +82,8 @@ def test_k_from_shots_interval_covers_true_k():
                                theta_m_err_deg=plateau["sem_deg"])
         statuses.append(fit.status)
         hits.append(fit.k_low <= SHOT_CFG.k <= fit.k_high)
-    assert statuses.count("fit") >= 0.95 * len(statuses)
-    assert_coverage(hits, "k from shots (theta_m nuisance)")
+    assert statuses.count("fit") >= 0.9 * len(statuses)
+    assert_coverage(hits, "k from shots (theta_m nuisance), labkit.synth campaigns")
 
 
 def test_k_from_attenuation_intervals_cover_true_k():

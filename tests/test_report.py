@@ -25,7 +25,7 @@ def report(synth_campaign, tmp_path_factory):
 def test_report_files_and_content(report):
     an, paths, truth = report
     html = paths["index.html"].read_text()
-    for text in ("Phase diagrams", "Error budget", "theta_m(W)", "Rejected inputs", "Provenance",
+    for text in ("Phase diagrams", "Error budget", "&theta;<sub>m</sub>(W)", "Rejected inputs", "Provenance",
                  "a dry pile flows at its surface", "sha256".upper()[:3]):
         assert text.lower() in html.lower()
     assert "src=\"http" not in html and "src='http" not in html  # self-contained
