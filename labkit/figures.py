@@ -7,6 +7,7 @@
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import matplotlib
@@ -15,6 +16,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
+from PIL import Image  # noqa: E402  (matplotlib's own dependency)
 
 from .atomic import atomic_path  # noqa: E402
 from .constants import STANDARD_GRAVITY_MPS2  # noqa: E402
@@ -209,7 +211,7 @@ def waveform_figure(examples: list, max_panels: int = 4, window_ms: tuple = (-3.
     return fig
 
 
-def shot_figures(shots, out_dir, window_ms: tuple = (-3.0, 12.0), dpi: int = 60) -> dict:
+def shot_figures(shots, out_dir, window_ms: tuple = (-3.0, 12.0), dpi: int = 80) -> dict:
     """One small PNG per shot, for checking every shot by eye: the record around its onset
     with the baseline window (green), the onset (orange) and alpha_peak (red triangle).
 
@@ -221,7 +223,7 @@ def shot_figures(shots, out_dir, window_ms: tuple = (-3.0, 12.0), dpi: int = 60)
     window_ms : (float, float)
         Window around the onset [ms].
     dpi : int
-        Resolution (60: a 240 x 132 pixel picture, ~10 kB).
+        Resolution (80: a 320 x 176 pixel picture, ~4 kB in 16 colours).
 
     Returns
     -------
@@ -231,6 +233,7 @@ def shot_figures(shots, out_dir, window_ms: tuple = (-3.0, 12.0), dpi: int = 60)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     fig, ax = plt.subplots(figsize=(4.0, 2.2))
+    fig.subplots_adjust(left=0.14, right=0.97, bottom=0.2, top=0.88)
     paths = {}
     for rid, tr, res, outcome in shots:
         ax.cla()
@@ -249,8 +252,13 @@ def shot_figures(shots, out_dir, window_ms: tuple = (-3.0, 12.0), dpi: int = 60)
         ax.tick_params(labelsize=6)
         ax.set_xlabel("ms from onset", fontsize=6, labelpad=1)
         p = out / f"{rid}.png"
+        buf = io.BytesIO()
+        fig.savefig(buf, dpi=dpi, format="png")
+        buf.seek(0)
+        # 16 colours are all a line plot has: a third of the bytes (~3 kB a shot)
+        small = Image.open(buf).convert("RGB").quantize(colors=16)
         with atomic_path(p) as tmp:
-            fig.savefig(tmp, dpi=dpi, format="png")
+            small.save(tmp, format="PNG", optimize=True)
         paths[rid] = p
     plt.close(fig)
     return paths

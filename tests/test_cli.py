@@ -255,3 +255,17 @@ def test_separated_shots_are_printed_as_a_bound(tmp_path, capsys):
     assert " < k < " in line and "a bound" in line, line
     k = json.loads((tmp_path / "r" / "k.json").read_text())["k_shots"]
     assert k["status"] == "separated" and k["k"] is None
+
+
+def test_the_main_job_writes_where_git_does_not_track():
+    """`labkit demo` (the README's main job) writes reports/demo/: running it must leave a
+    clone clean, so that folder is ignored and nothing tracked lives there."""
+    root = Path(__file__).resolve().parents[1]
+    if not (root / ".git").exists() or shutil.which("git") is None:
+        pytest.skip("not a git checkout")
+    r = subprocess.run(["git", "-C", str(root), "check-ignore", "-q", "reports/demo/index.html"],
+                       check=False)
+    assert r.returncode == 0, "reports/demo/ is not ignored"
+    tracked = subprocess.run(["git", "-C", str(root), "ls-files", "reports/demo"],
+                             capture_output=True, text=True, check=False).stdout
+    assert tracked == ""
