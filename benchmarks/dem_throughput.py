@@ -2,7 +2,7 @@
 
 The bed: 32,768 spheres, d = 10 mm, 1 g, in a roofless cylinder of radius 20 d, prepared as
 the ``paper`` preset prepares it (dem.reproduce.prepare_bed: poured with a soft linear spring,
-relaxed with the stiff law k_n = 2e7 N/m, e = 0.9, and viscous drag, then run free; DEM_NOTES:
+relaxed with the stiff law k_n = 2e7 N/m, e = 0.9, and viscous drag, then run free; docs/lammps_reference.md:
 a bed settled with soft springs pops when switched to stiff ones). The bed is cached in
 ``benchmarks/.cache/`` (bulk data, not committed).
 
@@ -40,7 +40,7 @@ ROOT = Path(__file__).resolve().parents[1]
 D = 0.01
 
 #: LAMMPS (22 Jul 2025, gran/hooke, same scene) on "this kind of machine", from
-#: shared/DEM_NOTES.md: reference points, not our measurement (the measured LAMMPS figures of
+#: docs/lammps_reference.md: reference points, not our measurement (the measured LAMMPS figures of
 #: this benchmark, where the extra is installed, are beside them in the output).
 LAMMPS_REFERENCE = {"hooke_1": (10.4e6, 13.7e6), "hooke_2": (15e6, 23e6),
                     "hertz_1": (4.5e6, 5.3e6), "hertz_2": (8.3e6, 8.8e6)}
@@ -244,7 +244,7 @@ def main(argv=None):
            "dt_s": 3e-7, "warmup_steps": WARMUP, "repeats": a.repeats, "rows": rows,
            "lammps_rows": lmp_rows, "window_steps": a.window_steps, "window_rows": win_rows,
            "window_lammps_rows": win_lmp,
-           "lammps_reference_note": "lammps_reference_per_s: from shared/DEM_NOTES.md (same "
+           "lammps_reference_note": "lammps_reference_per_s: from docs/lammps_reference.md (same "
            "scene, 'this kind of machine'), not rerun; lammps_rows / lammps_measured_per_s: "
            "run here, in this benchmark, on the same bed (dem.lammps)"}
     a.out.mkdir(parents=True, exist_ok=True)
@@ -274,7 +274,7 @@ def _table(rows, lmp_rows, bare: bool) -> str:
     lmp = {(r["case"], r["ranks"]): r for r in lmp_rows}
     head = ["case", "threads / ranks", "dem [M particle-steps/s]", "dem, median repeat"] + \
         (["dem / bare hooke"] if bare else []) + \
-        ["LAMMPS here [M/s]", "dem / LAMMPS", "LAMMPS quoted in DEM_NOTES [M/s]"]
+        ["LAMMPS here [M/s]", "dem / LAMMPS", "LAMMPS quoted in docs/lammps_reference.md [M/s]"]
     body = ""
     for r in rows:
         lr = lmp.get((r["case"], r["threads"]))
@@ -364,7 +364,7 @@ def _plot(rows, lmp_rows, path, win_rows=(), win_lmp=(), window_ms=None):
     else:
         fig, ax = plt.subplots(figsize=(9, 4.2))
     _bars(ax, rows, lmp_rows, f"Impact phase, {rows[0]['particles'] - 1:,}-sphere bed (dashed: "
-          "LAMMPS figures quoted in DEM_NOTES)")
+          "LAMMPS figures quoted in docs/lammps_reference.md)")
     ax.legend(fontsize=8, loc="upper right")
     fig.tight_layout()
     fig.savefig(path, dpi=130)

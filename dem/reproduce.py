@@ -87,7 +87,7 @@ def prepare_bed(doc: dict, rep: dict, out_dir, progress: bool = True) -> tuple[P
 def relax_bed(state, doc: dict, rep: dict, out_dir, progress: bool = True,
               t0: float | None = None, info: dict | None = None) -> tuple[Path, dict]:
     """Relax a bed with the scene's own (stiff) law and viscous drag, then run it free
-    (DEM_NOTES: a bed settled with another stiffness "pops" otherwise); checkpoint
+    (docs/lammps_reference.md: a bed settled with another stiffness "pops" otherwise); checkpoint
     ``bed.npz`` in ``out_dir`` for the full scene (with probes), which the impacts load.
     Also used to carry a bed over to another stiffness."""
     out = Path(out_dir)
@@ -161,7 +161,7 @@ def refit(run_dir, out_path, rep: dict | None = None, doc: dict | None = None) -
                                                   "numba": numba.__version__})
     fit.law.write_json(out_path)
     (run_dir / "reproduce_settings.json").write_text(json.dumps(rep, indent=2))
-    # how much the surface definition moves the numbers (DEM_NOTES: as much as gamma1's error)
+    # how much the surface definition moves the numbers (docs/lammps_reference.md: as much as gamma1's error)
     sens = {}
     for off in (-0.5, 0.5):
         try:

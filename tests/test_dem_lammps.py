@@ -43,7 +43,7 @@ def test_input_carries_the_scene_law_walls_and_skin(tmp_path):
     inp = lammps.write_lammps(sc, x, v, r, m, tmp_path, 3e-7, 0.002, 10, 20)
     text = inp.read_text()
     gamma = damping_factor_hooke(0.9) * math.sqrt(2e7 / (M / 2))
-    assert abs(gamma - 13407) < 1  # DEM_NOTES: damping 13,407 1/s for e = 0.9, 1 g
+    assert abs(gamma - 13407) < 1  # docs/lammps_reference.md: damping 13,407 1/s for e = 0.9, 1 g
     pair = re.search(r"pair_style gran/hooke (\S+) (\S+) (\S+) (\S+) (\S+) 1", text)
     assert float(pair[1]) == 2e7 and float(pair[3]) == pytest.approx(gamma, rel=1e-9)
     assert float(pair[5]) == 0.0  # frictionless
