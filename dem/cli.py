@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from .engine import DemInstability, WallBreach
+from .simulation import DemInstability, WallBreach
 from .scene import SceneError, load_scene
 
 __all__ = ["main"]

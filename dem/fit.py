@@ -199,7 +199,7 @@ def fit_attenuation(impacts: list[dict], diameter_m: float, projectile_diameter_
             "fit_speed_mps": speed_mps, "speeds_mps": sorted(prof),
             "n_impacts": {f"{v:g}": q.n_impacts for v, q in prof.items()},
             "surface": "z = 0 where the packing fraction within the averaging cylinder falls to "
-                       "half its bulk value (dem.engine.bed_surface)",
+                       "half its bulk value (dem.geometry.bed_surface)",
             "observable": "downward peak of the particle-averaged vertical contact acceleration",
             "warnings": warn, **(meta or {})}
     law = AttenuationLaw(a0, g1, b0, g2, cov, source="dem fit (this project)", meta=info)

@@ -3,7 +3,7 @@
 Run folder layout (``dem run SCENE --out RUN_DIR``)::
 
     RUN_DIR/scene.toml                 the scene as given
-    RUN_DIR/stage_00_pour.npz          checkpoint after the stage (dem.engine.save_checkpoint)
+    RUN_DIR/stage_00_pour.npz          checkpoint after the stage (dem.checkpoint.save_checkpoint)
     RUN_DIR/stage_01_impact.npz        ... plus the probes of that stage (arrays prefixed
                                        probe_binned_*, probe_energy_*, probe_snapshots_*)
     RUN_DIR/run.json                   per stage: wall time, steps, settled / surface, effects,

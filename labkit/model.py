@@ -633,7 +633,8 @@ def shot_likelihood_k(alpha_peak_mps2, theta_deg, collapse, theta_m_deg,
     dict
         ``k`` (grid [-]), ``weight`` (posterior mass per grid point, sums to 1), ``s``
         (grid [m/s2]), ``s_weight``, ``loglike_max`` (the largest log-likelihood on the grid),
-        ``s_max``, ``k_max``.
+        ``s_max``, ``k_max``, ``profile_loglike`` (log L maximised over s and theta_m at each
+        k, with theta_m's Gaussian term: the profile likelihood, for comparison).
     """
     a = np.asarray(alpha_peak_mps2, float)
     th = np.asarray(theta_deg, float)
@@ -666,19 +667,20 @@ def shot_likelihood_k(alpha_peak_mps2, theta_deg, collapse, theta_m_deg,
         # log grids weighted to uniform priors in k and s (x d(log x) = dx)
         joint = np.exp(logl - top) * prior_t[None, None, :] * (k[:, None, None]
                                                                * sg[None, :, None])
-        return k, sg, joint, top
+        prof = (logl + np.log(prior_t)[None, None, :]).max(axis=(1, 2))
+        return k, sg, joint, top, prof
 
     lo0, hi0 = math.log(k_max * 1e-3), math.log(k_max)
-    k, _, joint, _ = mass(lo0, hi0, *_COARSE_GRID)
+    k, _, joint, _, _ = mass(lo0, hi0, *_COARSE_GRID)
     wk = joint.sum(axis=(1, 2))
     c = np.cumsum(wk) / wk.sum()
     i0 = max(int(np.searchsorted(c, 1e-6)) - 1, 0)
     i1 = min(int(np.searchsorted(c, 1 - 1e-6)) + 1, len(k) - 1)
-    k, sg, joint, top = mass(math.log(k[i0]), math.log(k[i1]), *grid)
+    k, sg, joint, top, prof = mass(math.log(k[i0]), math.log(k[i1]), *grid)
     wk = joint.sum(axis=(1, 2))
     ws = joint.sum(axis=(0, 2))
     return {"k": k, "weight": wk / wk.sum(), "s": sg, "s_weight": ws / ws.sum(),
-            "loglike_max": top, "s_max": s_max, "k_max": k_max}
+            "loglike_max": top, "s_max": s_max, "k_max": k_max, "profile_loglike": prof}
 
 
 def _quantile(x, w, p):

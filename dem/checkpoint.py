@@ -1,0 +1,66 @@
+"""Checkpoints: the state, the forces and the contact history as npz, written atomically,
+restored so that a run continues bit for bit.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from . import kernels as K
+from .files import atomic_savez
+from .scene import Scene
+from .simulation import Simulation
+from .state import State
+
+__all__ = ["save_checkpoint", "load_checkpoint"]
+
+
+def save_checkpoint(path, sim: Simulation, meta: dict | None = None) -> Path:
+    """Write the state (and contact history) as npz, atomically; records scene, seed, version."""
+    s = sim.state
+    doc = {"format": "dem-checkpoint", "version": 1, "dem": __version__, "t_s": s.t,
+           "step": s.step, "dt_s": sim.dt, "seed": sim.scene.particles.seed,
+           "scene_hash": sim.scene.hash, "escaped": s.escaped,
+           "escaped_energy_J": s.escaped_energy_J, **(meta or {})}
+    arrays = dict(x=s.x, v=s.v, w=s.w, r=s.r, m=s.m, ids=s.ids, kind=s.kind, active=s.active,
+                  f=sim.f, x_ref=sim.x_ref, scene_toml=np.array(sim.scene.source),
+                  meta=np.array(json.dumps(doc)))
+    if sim.friction:
+        arrays.update(tq=sim.tq, nbr_start=sim.start, nbr_ids=s.ids[sim.nbr],
+                      hist=sim.history_full(), hist_w=sim.hist_w)
+    return atomic_savez(path, **arrays)
+
+
+
+def load_checkpoint(path, scene: Scene, **sim_kw) -> Simulation:
+    """A Simulation that continues from a checkpoint of the same scene, bit for bit.
+
+    The forces (and torques, and the tangential springs with friction) of the last step are
+    restored as saved: recomputing them would use v(t) where the run used v(t - dt/2)."""
+    z = np.load(path, allow_pickle=False)
+    meta = json.loads(str(z["meta"]))
+    if meta.get("format") != "dem-checkpoint":
+        raise ValueError(f"{path}: not a dem checkpoint")
+    if meta.get("scene_hash") != scene.hash:
+        raise ValueError(f"{path}: written for scene {meta.get('scene_hash')}, not for this "
+                         f"scene ({scene.hash})")
+    st = State(z["x"].copy(), z["v"].copy(), z["r"].copy(), z["m"].copy(), z["ids"].copy(),
+               z["kind"].copy(), z["active"].copy(), z["w"].copy(), float(meta["t_s"]),
+               int(meta["step"]), int(meta["escaped"]), float(meta["escaped_energy_J"]))
+    sim_kw.setdefault("dt", float(meta["dt_s"]))
+    if "x_ref" in z.files:  # the first list where the saved run built its last one
+        sim_kw.setdefault("x_ref", z["x_ref"].copy())
+    sim = Simulation(scene, st, **sim_kw)
+    p = sim.perm  # the construction may have reordered the particles
+    sim.f[:] = z["f"][p]
+    if sim.friction:
+        sim.tq[:] = z["tq"][p]
+        sim.set_history_full(K._remap_history(z["nbr_start"], z["nbr_ids"], z["hist"], p,
+                                              sim.start, sim.state.ids[sim.nbr]))
+        sim.hist_w[:] = z["hist_w"][p]
+    sim.meta = meta
+    return sim

@@ -1,0 +1,183 @@
+"""Stages: pour (fall and settle), impact (a projectile, the declared probes sampled), and the
+probes' collection.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import kernels as K
+from .geometry import bed_surface
+from .scene import ImpactStage, PourStage, _surface_offset
+from .simulation import Simulation
+from .state import BED, PROJECTILE
+
+__all__ = ["Probes", "run_pour", "add_projectile", "run_with_probes", "run_impact", "run_stage"]
+
+
+@dataclass
+class Probes:
+    """What the declared probes collected during a stage."""
+
+    binned: dict | None = None
+    energy: list = field(default_factory=list)
+    snapshots: list = field(default_factory=list)
+
+
+
+def _progress(total, desc, enabled):
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc=desc, unit="step", unit_scale=True, disable=not enabled,
+                leave=False, mininterval=2.0)
+
+
+
+def run_pour(sim: Simulation, stage: PourStage, progress: bool = False) -> dict:
+    """Let the particles fall and settle; stop when KE per particle < ke_threshold_J."""
+    s = sim.state
+    n_max = int(math.ceil(stage.max_time_s / sim.dt))
+    check = max(1, int(round(2e-3 / sim.dt)))  # every 2 ms of simulated time
+    sim.drag = stage.relax_damping_kgps
+    info = {"settled": False}
+
+    def cb(sm):
+        ke = sm.energies()["kinetic_J"] / max(1, int(sm.state.active.sum()))
+        info["ke_per_particle_J"] = ke
+        return s.t >= stage.min_time_s and ke < stage.ke_threshold_J
+
+    bar = _progress(n_max, "pour", progress)
+    t0 = time.perf_counter()
+    sim.run(n_max, cb, check, bar)
+    bar.close()
+    sim.drag = 0.0
+    info["settled"] = info.get("ke_per_particle_J", np.inf) < stage.ke_threshold_J
+    info.update(wall_s=time.perf_counter() - t0, t_s=s.t, steps=s.step)
+    return info
+
+
+
+def add_projectile(sim: Simulation, stage: ImpactStage, surface_z: float | None = None):
+    """Place the stage's projectile above the bed (never inside it); returns (position, z_s)."""
+    s = sim.state
+    bed = s.kind == BED
+    if surface_z is None:
+        surface_z = bed_surface(s.x[bed & s.active], s.r[bed & s.active],
+                                axis_xy=stage.position_m[:2])
+    pz = stage.position_m[2]
+    if isinstance(pz, str):
+        pz = surface_z + 0.5 * stage.diameter_m + _surface_offset(pz, stage.diameter_m)
+    # never start inside the bed: above every particle the projectile could touch
+    rp = 0.5 * stage.diameter_m
+    rho = np.hypot(s.x[:, 0] - stage.position_m[0], s.x[:, 1] - stage.position_m[1])
+    reach = rp + s.r
+    near = (rho < reach) & s.active
+    if near.any():
+        z_touch = s.x[near, 2] + np.sqrt(reach[near] ** 2 - rho[near] ** 2)
+        pz = max(pz, float(z_touch.max()) + 1e-3 * rp)
+    pos = (stage.position_m[0], stage.position_m[1], pz)
+    s.append(pos, stage.velocity_mps, rp, stage.mass_kg, PROJECTILE)
+    sim._alloc()
+    return pos, surface_z
+
+
+
+def run_with_probes(sim: Simulation, n_steps: int, axis_xy, surface_z: float,
+                    progress: bool = False, desc: str = "run") -> tuple[dict, Probes]:
+    """Run ``n_steps``, sampling the scene's declared probes (none declared: no callback).
+
+    binned_peak bins are centred on the vertical axis through ``axis_xy`` [m] with z measured
+    down from ``surface_z`` [m]; times in the probes are from the start of this run."""
+    s = sim.state
+    scene = sim.scene
+    probes = Probes()
+    bp = scene.probes.get("binned_peak")
+    en = scene.probes.get("energy")
+    sn = scene.probes.get("snapshots")
+    ax, ay = float(axis_xy[0]), float(axis_xy[1])
+    if bp is not None:
+        d = scene.particles.diameter_m
+        rw, zw = bp.r_width_m or d, bp.z_width_m or 2 * d
+        probes.binned = {
+            "axis_xy_m": [ax, ay], "surface_z_m": surface_z, "r_width_m": rw,
+            "z_width_m": zw, "max_up": np.full((bp.r_bins, bp.z_bins), -np.inf),
+            "max_down": np.full((bp.r_bins, bp.z_bins), -np.inf),
+            "t_up": np.zeros((bp.r_bins, bp.z_bins)), "t_down": np.zeros((bp.r_bins, bp.z_bins)),
+            "count_mean": np.zeros((bp.r_bins, bp.z_bins)), "n_samples": 0,
+            "axis_t": [], "axis_series": []}
+        sums = np.zeros((bp.r_bins, bp.z_bins))
+        counts = np.zeros((bp.r_bins, bp.z_bins), np.int64)
+    t_start = s.t
+    e_start = sim.energies() if en is not None else None
+    every = [p.every for p in (bp, en, sn) if p is not None]
+    cb_every = math.gcd(*every) if every else 0
+
+    def cb(sm):
+        st = sm.state
+        if bp is not None and st.step % bp.every == 0:
+            b = probes.binned
+            K._binned_mean_az(st.x, sm.f, sm.inv_m, st.active, ax, ay, surface_z, rw, zw,
+                              bp.r_bins, bp.z_bins, sums, counts)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                mean = np.where(counts > 0, sums / np.maximum(counts, 1), np.nan)
+            t = st.t - t_start
+            up = np.nan_to_num(mean, nan=-np.inf)
+            down = np.nan_to_num(-mean, nan=-np.inf)
+            m_up = up > b["max_up"]
+            m_dn = down > b["max_down"]
+            b["max_up"][m_up] = up[m_up]
+            b["t_up"][m_up] = t
+            b["max_down"][m_dn] = down[m_dn]
+            b["t_down"][m_dn] = t
+            b["count_mean"] += counts
+            b["n_samples"] += 1
+            if bp.axis_series:
+                b["axis_t"].append(t)
+                b["axis_series"].append(mean[0].copy())
+        if en is not None and st.step % en.every == 0:
+            e = sm.energies()
+            e["dissipated_J"] = e_start["total_J"] - e["total_J"] - (e["escaped_J"]
+                                                                     - e_start["escaped_J"])
+            probes.energy.append(e)
+        if sn is not None and st.step % sn.every == 0:
+            probes.snapshots.append((st.t, st.x.copy()))
+        return False
+
+    bar = _progress(n_steps, desc, progress)
+    t0 = time.perf_counter()
+    sim.run(n_steps, cb if cb_every else None, cb_every, bar)
+    wall = time.perf_counter() - t0
+    bar.close()
+    if probes.binned is not None:
+        b = probes.binned
+        b["count_mean"] = b["count_mean"] / max(1, b["n_samples"])
+        b["axis_t"] = np.array(b["axis_t"])
+        b["axis_series"] = np.array(b["axis_series"]).reshape(len(b["axis_t"]), -1)
+    info = {"wall_s": wall, "steps": n_steps, "t_s": s.t,
+            "particle_steps_per_s": s.n * n_steps / max(wall, 1e-12), "escaped": s.escaped}
+    return info, probes
+
+
+
+def run_impact(sim: Simulation, stage: ImpactStage, progress: bool = False,
+               surface_z: float | None = None) -> tuple[dict, Probes]:
+    """Add the projectile and run for the stage's duration, sampling the declared probes."""
+    pos, surface_z = add_projectile(sim, stage, surface_z)
+    n = int(math.ceil(stage.duration_s / sim.dt))
+    info, probes = run_with_probes(sim, n, pos[:2], surface_z, progress, "impact")
+    info.update(surface_z_m=surface_z, projectile_start_m=list(pos))
+    return info, probes
+
+
+
+def run_stage(sim: Simulation, stage, progress: bool = False):
+    """Run one stage; returns (info dict, Probes)."""
+    if isinstance(stage, PourStage):
+        return run_pour(sim, stage, progress), Probes()
+    if isinstance(stage, ImpactStage):
+        return run_impact(sim, stage, progress)
+    raise TypeError(stage)
