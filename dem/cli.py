@@ -7,8 +7,8 @@ import json
 import sys
 from pathlib import Path
 
-from .simulation import DemInstability, WallBreach
 from .scene import SceneError, load_scene
+from .simulation import DemInstability, WallBreach
 
 __all__ = ["main"]
 

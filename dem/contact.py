@@ -21,7 +21,7 @@ import math
 
 __all__ = ["damping_factor_hooke", "damping_factor_hertz", "effective_modulus",
            "hooke_contact_time", "hertz_contact_time", "hooke_force", "hertz_force",
-           "capillary_force", "rupture_distance", "HOOKE", "HERTZ"]
+           "capillary_force", "capillary_force_wall", "rupture_distance", "HOOKE", "HERTZ"]
 
 HOOKE = 0
 HERTZ = 1
@@ -69,20 +69,49 @@ def hertz_force(delta: float, v_n: float, e_star: float, r_eff: float, m_eff: fl
 
 
 def rupture_distance(volume_m3: float, contact_angle_rad: float) -> float:
-    """Separation at which a liquid bridge breaks [m]: (1 + theta/2) V^(1/3) (Lian et al. 1993)."""
+    """Separation at which a liquid bridge breaks [m]: (1 + theta/2) V^(1/3) (Lian et al. 1993;
+    the leading term of Willett et al. 2000, Eq. 15, which adds 0.1 V*^(2/3) R: 2 % at
+    V/R^3 = 0.01)."""
     return (1.0 + 0.5 * contact_angle_rad) * volume_m3 ** (1.0 / 3.0)
 
 
 def capillary_force(separation_m: float, r_i: float, r_j: float, surface_tension: float,
                     cos_theta: float, volume_m3: float, rupture_m: float) -> float:
-    """Attractive force of a liquid bridge [N] (Willett et al. 2000, closed form).
+    """Attractive force of a liquid bridge between two spheres [N] (Willett et al. 2000,
+    Langmuir 16, 9396, closed form, Eqs. 12-13).
 
-    F = 2 pi R gamma cos(theta) / (1 + 2.1 S + 10 S^2), S = s sqrt(R / V), R = 2 r_i r_j /
-    (r_i + r_j); s <= 0 (in contact) gives the maximum 2 pi R gamma cos(theta); 0 beyond the
-    rupture distance.
+    F = 2 pi R gamma cos(theta) / (1 + 2.1 S+ + 10 S+^2), S+ = (s / 2) sqrt(R / V), with s the
+    full separation of the surfaces (Willett's variable is built on the half separation s/2;
+    with the full one the denominator reads 1 + 1.05 S + 2.5 S^2, S = s sqrt(R / V), as in
+    Herminghaus 2005, Adv. Phys. 54, 221) and R = 2 r_i r_j / (r_i + r_j). s <= 0 (in contact)
+    gives the maximum 2 pi R gamma cos(theta); 0 from the rupture distance on.
+
+    Against Willett's own numerical (Laplace-Young) fit, from their appendix, the closed form
+    is within +13 % / -21 % for V / R^3 = 1e-3..1e-2 over 0.01-0.9 of the rupture distance
+    (tests/test_capillary.py).
     """
     if separation_m >= rupture_m:
         return 0.0
     R = 2.0 * r_i * r_j / (r_i + r_j)
-    S = max(separation_m, 0.0) * math.sqrt(R / volume_m3)
+    S = 0.5 * max(separation_m, 0.0) * math.sqrt(R / volume_m3)
     return 2.0 * math.pi * R * surface_tension * cos_theta / (1.0 + 2.1 * S + 10.0 * S * S)
+
+
+def capillary_force_wall(separation_m: float, r_i: float, surface_tension: float,
+                         cos_theta: float, volume_m3: float, rupture_m: float) -> float:
+    """Attractive force of a liquid bridge between a sphere and a plane wall [N].
+
+    F = 4 pi R gamma cos(theta) / (1 + s / d), d = -s + sqrt(s^2 + V / (pi R)), the immersion
+    depth of the sphere at separation s for a bridge of volume V (the sphere-plate form of
+    Rabinovich et al. 2005, Langmuir 21, 10992, in the notation of Butt & Kappl 2009, Adv.
+    Colloid Interface Sci. 146, 48, Eq. 27; wall and sphere of the same contact angle). At
+    contact 4 pi R gamma cos(theta), twice the force between two equal spheres; 0 from the
+    rupture distance on.
+    """
+    if separation_m >= rupture_m:
+        return 0.0
+    s = max(separation_m, 0.0)
+    if s == 0.0:
+        return 4.0 * math.pi * r_i * surface_tension * cos_theta
+    d = -s + math.sqrt(s * s + volume_m3 / (math.pi * r_i))
+    return 4.0 * math.pi * r_i * surface_tension * cos_theta / (1.0 + s / d)

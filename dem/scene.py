@@ -27,7 +27,8 @@ SI units throughout. A scene declares what the physics is; nothing else runs::
     [cohesion]                  # optional; absent: no extended search range
     surface_tension_Npm = 0.072
     contact_angle_deg = 0.0
-    bridge_volume_m3 = 1e-9
+    bridge_volume_m3 = 1e-9     # dem.wet.bridge_volume(W, ...) from a water content
+    walls = true                # bridges to the walls too
 
     [[walls]]
     type = "plane"              # point_m, normal (into the domain)
@@ -172,16 +173,22 @@ class Friction:
 
 @dataclass(frozen=True)
 class Cohesion:
-    """Capillary liquid bridges (Willett et al. 2000 force, Lian et al. 1993 rupture distance).
+    """Capillary liquid bridges in the pendular regime: between particles, the Willett et al.
+    (2000) force; between a particle and a wall, the sphere-plate form (Rabinovich et al.
+    2005); both break at the Lian et al. (1993) rupture distance (dem.contact).
 
-    surface_tension_Npm [N/m], contact_angle_deg [deg], bridge_volume_m3 [m3];
-    rupture_distance_m = (1 + theta / 2) V^(1/3) unless given.
+    surface_tension_Npm [N/m], contact_angle_deg [deg], bridge_volume_m3 [m3] (one volume for
+    every bridge: dem.wet.bridge_volume maps a water content to it); rupture_distance_m =
+    (1 + theta / 2) V^(1/3) unless given; walls: bridges to the walls too (default true).
+    A bridge acts whenever the gap is below the rupture distance (it forms within reach, not
+    only on contact; no hysteresis), with its volume fixed (no redistribution).
     """
 
     surface_tension_Npm: float
     contact_angle_deg: float
     bridge_volume_m3: float
     rupture_distance_m: float
+    walls: bool = True
 
     @property
     def contact_angle_rad(self) -> float:
@@ -349,7 +356,7 @@ def parse_scene(doc: dict, source: str = "", where: str = "scene") -> Scene:
     if "cohesion" in doc:
         h = doc["cohesion"]
         _only(h, {"surface_tension_Npm", "contact_angle_deg", "bridge_volume_m3",
-                  "rupture_distance_m"}, "cohesion")
+                  "rupture_distance_m", "walls"}, "cohesion")
         gam = _req(h, "surface_tension_Npm", "cohesion", positive=True)
         ang = _val(h.get("contact_angle_deg", 0.0), "cohesion.contact_angle_deg", nonneg=True)
         if ang >= 90:
@@ -358,7 +365,10 @@ def parse_scene(doc: dict, source: str = "", where: str = "scene") -> Scene:
         rup = h.get("rupture_distance_m")
         rup = (1 + math.radians(ang) / 2) * vol ** (1 / 3) if rup is None else \
             _val(rup, "cohesion.rupture_distance_m", positive=True)
-        cohesion = Cohesion(gam, ang, vol, rup)
+        to_walls = h.get("walls", True)
+        if not isinstance(to_walls, bool):
+            raise SceneError(f"cohesion.walls: expected true or false, got {to_walls!r}")
+        cohesion = Cohesion(gam, ang, vol, rup, to_walls)
 
     walls = []
     for i, w in enumerate(doc.get("walls", [])):

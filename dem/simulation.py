@@ -199,6 +199,8 @@ class Simulation:
             plan.append("_wall_forces_friction" if self.friction else "_wall_forces_frictionless")
         if self.cohesion:
             plan.append("_capillary_forces_half" if self.half else "_capillary_forces")
+            if self.scene.cohesion.walls and self.n_walls:
+                plan.append("_capillary_walls")
         if self.friction:
             plan.append("_kick_rot")
         out = {"kernels": plan, "law": self.scene.contact.law, "reach_m": self.reach,
@@ -353,7 +355,7 @@ class Simulation:
         kernels visit only these until the next rebuild)."""
         s = self.state
         near = np.zeros(s.n, bool)
-        lim = s.r + self.skin
+        lim = s.r + self.reach  # the skin, plus the rupture distance with cohesion
         for p in self.planes:
             near |= (pos - p[:3]) @ p[3:] < lim
         if len(self.radii):
@@ -414,6 +416,10 @@ class Simulation:
                 K._capillary_forces(s.x, s.r, self.start, self.nbr, c.surface_tension_Npm,
                                     math.cos(c.contact_angle_rad), c.bridge_volume_m3,
                                     c.rupture_distance_m, self.f)
+            if c.walls and self.n_walls:
+                K._capillary_walls(s.x, s.r, self.wall_cand, self.planes, self.radii,
+                                   c.surface_tension_Npm, math.cos(c.contact_angle_rad),
+                                   c.bridge_volume_m3, c.rupture_distance_m, self.f)
 
     # -- the loop ------------------------------------------------------------------------
     def run(self, n_steps: int, callback=None, callback_every: int = 0, bar=None):

@@ -29,7 +29,12 @@ half-list ones are tested against.
 Law codes: 0 hooke, 1 hertz (see :mod:`dem.contact` for the equations).
 """
 
-from .capillary import _capillary_forces, _capillary_forces_half, _half_rows_capillary  # noqa: F401
+from .capillary import (  # noqa: F401
+    _capillary_forces,
+    _capillary_forces_half,
+    _capillary_walls,
+    _half_rows_capillary,
+)
 from .cells import (  # noqa: F401
     _U,
     WORK_PER_CONTACT,
@@ -59,6 +64,8 @@ from .integrate import (  # noqa: F401
     _scan,
 )
 from .laws import (  # noqa: F401
+    _capillary_pair,
+    _capillary_plane,
     _half_normal,
     _normal_force,
     _normal_stiffness,

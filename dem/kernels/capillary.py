@@ -12,6 +12,8 @@ from numba import njit, prange
 
 from ..config import NJIT, NJIT_PARALLEL
 from .cells import _U, _collect
+from .laws import _capillary_pair, _capillary_plane
+from .walls import _wall_contact
 
 
 @njit(**NJIT_PARALLEL)
@@ -32,10 +34,7 @@ def _capillary_forces(x, r, start, nbr, gamma, cos_theta, volume, rupture, f):
             if dist2 >= (rs + rupture) * (rs + rupture):
                 continue
             dist = math.sqrt(dist2)
-            s = dist - rs
-            R = 2.0 * r[i] * r[j] / rs
-            S = max(s, 0.0) * math.sqrt(R / volume)
-            fc = 2.0 * math.pi * R * gamma * cos_theta / (1.0 + 2.1 * S + 10.0 * S * S)
+            fc = _capillary_pair(dist - rs, 2.0 * r[i] * r[j] / rs, gamma * cos_theta, volume)
             inv = 1.0 / dist
             f0 += fc * d0 * inv
             f1 += fc * d1 * inv
@@ -67,9 +66,7 @@ def _half_rows_capillary(x, r, hstart, hnbr, gamma, cos_theta, volume, rupture, 
             d2 = geo[k, 2]
             dist = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
             rs = geo[k, 3]
-            R = 2.0 * ri * r[j] / rs
-            S = max(dist - rs, 0.0) * math.sqrt(R / volume)
-            fc = 2.0 * math.pi * R * gamma * cos_theta / (1.0 + 2.1 * S + 10.0 * S * S)
+            fc = _capillary_pair(dist - rs, 2.0 * ri * r[j] / rs, gamma * cos_theta, volume)
             g = fc / dist
             a0 = g * d0
             a1 = g * d1
@@ -99,3 +96,24 @@ def _capillary_forces_half(x, r, hstart, hnbr, gamma, cos_theta, volume, rupture
                 c = 2 * k + phase
                 _half_rows_capillary(x, r, hstart, hnbr, gamma, cos_theta, volume, rupture, f,
                                      chunk[c], chunk[c + 1], buf, geo)
+
+
+@njit(**NJIT_PARALLEL)
+def _capillary_walls(x, r, cand, planes, radii, gamma, cos_theta, volume, rupture, f):
+    """Add the sphere-wall liquid bridges (dem.contact.capillary_force_wall) of the wall
+    candidates ``cand``: planes, and cylinders as the plane tangent at the nearest point (their
+    radius is many grain radii); each wall within the rupture distance pulls the particle
+    towards it."""
+    nw = planes.shape[0] + radii.shape[0]
+    gc = gamma * cos_theta
+    for q in prange(cand.shape[0]):
+        i = _U(cand[q])
+        for k in range(nw):
+            delta, n0, n1, n2 = _wall_contact(x[i, 0], x[i, 1], x[i, 2], r[i], planes, k, radii)
+            s = -delta
+            if s >= rupture:
+                continue
+            fc = _capillary_plane(s, r[i], gc, volume)
+            f[i, 0] += fc * n0
+            f[i, 1] += fc * n1
+            f[i, 2] += fc * n2

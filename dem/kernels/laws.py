@@ -85,3 +85,24 @@ def _tangential(vc0, vc1, vc2, n0, n1, n2, s0, s1, s2, fn, kt, eta_t, mu, dt):
         s1 = ft1 * ik
         s2 = ft2 * ik
     return ft0, ft1, ft2, s0, s1, s2
+
+
+@njit(**NJIT)
+def _capillary_pair(s, R, gamma_cos, volume):
+    """Liquid-bridge force between two spheres at separation s [m] (dem.contact.capillary_force,
+    Willett et al. 2000 with the half separation): 2 pi R gamma cos(theta) / (1 + 2.1 S+ +
+    10 S+^2), S+ = (s / 2) sqrt(R / V); s <= 0 gives the contact value. The caller checks the
+    rupture distance."""
+    S = 0.5 * max(s, 0.0) * math.sqrt(R / volume)
+    return 2.0 * math.pi * R * gamma_cos / (1.0 + 2.1 * S + 10.0 * S * S)
+
+
+@njit(**NJIT)
+def _capillary_plane(s, r, gamma_cos, volume):
+    """Liquid-bridge force between a sphere of radius r and a plane at separation s [m]
+    (dem.contact.capillary_force_wall): 4 pi r gamma cos(theta) / (1 + s / d),
+    d = -s + sqrt(s^2 + V / (pi r)). The caller checks the rupture distance."""
+    if s <= 0.0:
+        return 4.0 * math.pi * r * gamma_cos
+    d = -s + math.sqrt(s * s + volume / (math.pi * r))
+    return 4.0 * math.pi * r * gamma_cos / (1.0 + s / d)
