@@ -622,7 +622,7 @@ def shot_likelihood_k(alpha_peak_mps2, theta_deg, collapse, theta_m_deg,
 
     Integrating rather than maximising over s is what makes the interval cover: on
     campaigns from an independent generator the profile-likelihood interval (s maximised)
-    held the true k in only 37-64 % of them, this one in 60-81 % against the nominal 68 %
+    held the true k in only 25-73 % of them, this one in 63-82 % against the nominal 68 %
     (tests/test_coverage.py, benchmarks/shot_coverage.py).
 
     Two passes: a coarse grid over three decades of k below k_max finds the range that holds

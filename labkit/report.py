@@ -313,7 +313,7 @@ fitted by maximum likelihood (lmfit); in every case the interval of k is the cen
 s<sub>max</sub> the largest margin among the shots) and over &theta;<sub>m</sub> (its standard
 error): on campaigns from an independent generator this interval holds the true k at its level,
 separated campaigns included, where a profile-likelihood interval (s maximised) held it in only
-37-64 % (tests/test_coverage.py).</p>
+25-73 % (benchmarks/shot_coverage.py).</p>
 <h2>&theta;<sub>m</sub>(W)</h2>
 {_table(a.theta_m_tbl)}
 <p>{cons_text}</p>

@@ -46,7 +46,8 @@ def test_k_from_shots_covers_in_every_status_on_independent_campaigns(scatter):
     """50 plateau shots, true k = 0.034, theta_m measured 15 times (sd 0.8 deg), threshold
     scatter s; s = 0.01 gives near-separated campaigns (two thirds separated). The 68 %
     interval must hold the true k in 68 % of the campaigns of each status, separated ones
-    included (where the separating interval alone held it in only 51-57 %)."""
+    included (where the separating interval alone held it in only 23-44 %:
+    benchmarks/shot_coverage.py)."""
     by_status: dict = {}
     rng = np.random.default_rng([2026, int(scatter * 1000)])
     for _ in range(N_CAMPAIGNS):
