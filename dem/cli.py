@@ -32,11 +32,22 @@ def _parser():
     q.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
     q.add_argument("--workers", type=int, default=None, help="local workers (default: cores)")
     q.add_argument("--report", type=Path, default=None, help="report folder (default reports/dem_PRESET)")
+    q.add_argument("--beds", type=int, default=1,
+                   help="independent beds (Dask tasks too); the law's error then includes the "
+                        "scatter between beds (default 1)")
     q.add_argument("--quiet", action="store_true")
     f = sub.add_parser("fit", help="refit the stored impacts of a run folder")
     f.add_argument("run_dir", type=Path)
     f.add_argument("--out", type=Path, required=True, help="attenuation.json to write")
     return p
+
+
+def _print_flags(summary: dict):
+    """The fit's failed validity checks, and a smoke test's notice, on stderr."""
+    if summary.get("smoke_test"):
+        print(f"dem: note: {summary['smoke_test']}", file=sys.stderr)
+    for msg in summary.get("flags", []):
+        print(f"dem: warning: {msg}", file=sys.stderr)
 
 
 def main(argv=None) -> int:
@@ -62,18 +73,29 @@ def main(argv=None) -> int:
         if a.cmd == "reproduce":
             from .reproduce import reproduce
 
-            summary = reproduce(a.preset, a.out, a.scheduler, a.workers, not a.quiet, a.report)
+            summary = reproduce(a.preset, a.out, a.scheduler, a.workers, not a.quiet, a.report,
+                                beds=a.beds)
             law = summary["law"]["parameters"]
             print("  ".join(f"{k} = {v['value']:.4g} +/- {v['stderr']:.2g}" for k, v in law.items()))
-            if summary["ensemble"]["failed"]:
-                for fl in summary["ensemble"]["failed"]:
-                    print(f"dem: impact failed: {fl['path']}: {fl['error']}", file=sys.stderr)
+            _print_flags(summary)
+            failed = summary["ensemble"]["failed"] + summary["bed_preparation"]["failed"]
+            for fl in failed:
+                print(f"dem: task failed: {fl['path']}: {fl['error']}", file=sys.stderr)
+            if summary.get("beds", 1) > 1:
+                comps = summary["law"].get("covariance_components")
+                sd = summary["law"].get("between_bed_sd", {})
+                print(f"{summary['beds']} beds combined; scatter between beds (sd): "
+                      + ", ".join(f"{k} {v:.3g}" for k, v in sd.items()) if comps else "")
+            print(f"k for the lab geometry: {summary.get('k_lab', '')}")
             print(f"attenuation: {summary['attenuation']}\nreport: {summary['report']}")
-            return 1 if summary["ensemble"]["failed"] else 0
+            return 1 if failed else 0
         if a.cmd == "fit":
             from .reproduce import refit
 
             out = refit(a.run_dir, a.out)
+            law = out["law"]["parameters"]
+            print("  ".join(f"{k} = {v['value']:.4g} +/- {v['stderr']:.2g}" for k, v in law.items()))
+            _print_flags(out)
             print(f"attenuation: {out['attenuation']}")
             return 0
         from .run import run_scene

@@ -1,13 +1,16 @@
-"""Impact ensembles on Dask: each impact is one task that starts from the settled bed.
+"""Impact ensembles (and bed pours) on Dask: each impact is one task that starts from a settled
+bed; each bed of a several-bed run is one task too.
 
-By default a local cluster with one single-threaded worker process per core; with
-``scheduler`` an existing Dask cluster (``tcp://host:8786``). Each impact's result is written
-atomically to its own npz file, so a rerun skips the impacts already done, and a failed impact
-is reported while the others are kept.
+By default a local cluster with one single-threaded worker process per CPU this process may use
+(``os.sched_getaffinity``); the parent only waits, so it does not compete with them. With
+``scheduler`` an existing Dask cluster (``tcp://host:8786``). Each result is written atomically
+to its own file, so a rerun skips the work already done, and a failed task is reported while
+the others are kept.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import time
@@ -19,7 +22,8 @@ import numpy as np
 
 from .files import atomic_savez
 
-__all__ = ["ImpactSpec", "impact_task", "run_ensemble", "plan_impacts"]
+__all__ = ["ImpactSpec", "impact_task", "run_ensemble", "plan_impacts", "bed_task", "run_beds",
+           "dask_client"]
 
 
 @dataclass(frozen=True)
@@ -33,12 +37,15 @@ class ImpactSpec:
     path: str
 
 
-def plan_impacts(out_dir, speeds, per_speed: int, radius_m: float, seed: int) -> list[ImpactSpec]:
-    """Impact points uniformly within ``radius_m`` of the axis, one seeded stream per impact."""
+def plan_impacts(out_dir, speeds, per_speed: int, radius_m: float, seed: int,
+                 bed: int | None = None) -> list[ImpactSpec]:
+    """Impact points uniformly within ``radius_m`` of the axis, one seeded stream per impact
+    (and per bed, for the beds after the first of a several-bed run)."""
     specs = []
     for si, v in enumerate(speeds):
         for k in range(per_speed):
-            rng = np.random.default_rng([seed, si, k])
+            key = [seed, si, k] if not bed else [seed, si, k, bed]
+            rng = np.random.default_rng(key)
             rho = radius_m * np.sqrt(rng.uniform())
             phi = rng.uniform(0, 2 * np.pi)
             name = f"impact_v{v:g}_{k:02d}.npz"
@@ -47,9 +54,11 @@ def plan_impacts(out_dir, speeds, per_speed: int, radius_m: float, seed: int) ->
     return specs
 
 
-def impact_task(bed_path: str, scene_doc: str, spec: ImpactSpec, duration_s: float,
+def impact_task(bed_path: str, scene_doc: str | None, spec: ImpactSpec, duration_s: float,
                 dt_s: float | None = None) -> dict:
     """Run one impact from the settled bed and write its probe arrays (atomically).
+
+    ``scene_doc``: the scene as JSON text; None: the one stored in the bed's checkpoint.
 
     ``dt_s`` [s] overrides the scene's time step for this impact (the bed does not depend on
     it), for time-step studies."""
@@ -59,6 +68,9 @@ def impact_task(bed_path: str, scene_doc: str, spec: ImpactSpec, duration_s: flo
     from .scene import parse_scene
 
     numba.set_num_threads(1)
+    if scene_doc is None:  # the scene the bed was made for (each bed of a run has its seed)
+        with np.load(bed_path, allow_pickle=False) as z:
+            scene_doc = str(z["scene_toml"])
     scene = parse_scene(json.loads(scene_doc), scene_doc)
     sim = load_checkpoint(bed_path, scene, threads=1)
     if dt_s is not None:
@@ -91,37 +103,102 @@ def _safe_task(bed_path, scene_doc, spec, duration_s, dt_s=None):
                 "traceback": traceback.format_exc()}
 
 
-def run_ensemble(bed_path, scene_doc: str, specs, duration_s: float, scheduler: str | None = None,
-                 n_workers: int | None = None, progress: bool = True,
-                 dt_s: float | None = None) -> dict:
-    """Run the impacts not yet done; returns {'done': [...], 'skipped': [...], 'failed': [...]}."""
-    from dask.distributed import Client, LocalCluster, as_completed
+@contextlib.contextmanager
+def dask_client(scheduler: str | None = None, n_workers: int | None = None):
+    """A Dask client: of an existing cluster (``scheduler``), or of a local one with one
+    single-threaded worker process per available CPU (``n_workers`` to choose)."""
+    from dask.distributed import Client, LocalCluster
+
+    from .threads import available_cpus
+
+    if scheduler:
+        client = Client(scheduler)
+        try:
+            yield client
+        finally:
+            client.close()
+        return
+    n = n_workers or available_cpus()
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                           dashboard_address=None, silence_logs=40)
+    client = Client(cluster)
+    try:
+        yield client
+    finally:
+        client.close()
+        cluster.close()
+
+
+def _collect(client, futures, desc, progress):
+    from dask.distributed import as_completed
     from tqdm.auto import tqdm
 
-    todo = [s for s in specs if not Path(s.path).exists()]
-    skipped = [s.path for s in specs if Path(s.path).exists()]
+    out = []
+    bar = tqdm(total=len(futures), desc=desc, unit=desc.rstrip("s"), disable=not progress)
+    for fut in as_completed(futures):
+        out.append(fut.result())
+        bar.update()
+    bar.close()
+    return out
+
+
+def run_ensemble(bed_path, scene_doc: str, specs, duration_s: float, scheduler: str | None = None,
+                 n_workers: int | None = None, progress: bool = True,
+                 dt_s: float | None = None, client=None, jobs=None) -> dict:
+    """Run the impacts not yet done; returns {'done': [...], 'skipped': [...], 'failed': [...]}.
+
+    ``jobs``: a list of (bed_path, specs) to run several beds' impacts as one batch (then
+    ``bed_path`` and ``specs`` are ignored); ``client``: an open Dask client to use."""
+    jobs = jobs if jobs is not None else [(bed_path, specs)]
+    todo = [(b, s) for b, sp in jobs for s in sp if not Path(s.path).exists()]
+    skipped = [s.path for _, sp in jobs for s in sp if Path(s.path).exists()]
     out = {"done": [], "skipped": skipped, "failed": []}
     if not todo:
         return out
-    if scheduler:
-        client = Client(scheduler)
-        cluster = None
-    else:
-        n = n_workers or os.cpu_count() or 1
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=40)
-        client = Client(cluster)
-    try:
-        futures = [client.submit(_safe_task, str(bed_path), scene_doc, s, duration_s, dt_s,
-                                 pure=False, key=f"impact-{Path(s.path).stem}") for s in todo]
-        bar = tqdm(total=len(futures), desc="impacts", unit="impact", disable=not progress)
-        for fut in as_completed(futures):
-            r = fut.result()
+    ctx = contextlib.nullcontext(client) if client is not None else dask_client(scheduler,
+                                                                                n_workers)
+    with ctx as cl:
+        futures = [cl.submit(_safe_task, str(b), scene_doc, s, duration_s, dt_s, pure=False,
+                             key=f"impact-{Path(s.path).parent.name}-{Path(s.path).stem}")
+                   for b, s in todo]
+        for r in _collect(cl, futures, "impacts", progress):
             (out["done"] if r["ok"] else out["failed"]).append(r)
-            bar.update()
-        bar.close()
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+    return out
+
+
+def bed_task(doc_json: str, rep: dict, out_dir: str, seed: int) -> dict:
+    """Pour, relax and run free one bed (dem.reproduce.prepare_bed) with particles.seed =
+    ``seed``, on one thread (a Dask worker's); writes ``out_dir/bed.npz`` atomically."""
+    import numba
+
+    from .reproduce import prepare_bed
+
+    numba.set_num_threads(1)
+    doc = json.loads(doc_json)
+    doc["particles"]["seed"] = int(seed)
+    t0 = time.perf_counter()
+    try:
+        path, info = prepare_bed(doc, rep, out_dir, progress=False, threads=1)
+    except Exception as exc:  # noqa: BLE001 - reported, the other beds go on
+        return {"ok": False, "path": out_dir, "error": f"{type(exc).__name__}: {exc}",
+                "traceback": traceback.format_exc()}
+    return {"ok": True, "path": str(path), "wall_s": time.perf_counter() - t0, "info": info,
+            "pid": os.getpid()}
+
+
+def run_beds(doc: dict, rep: dict, bed_dirs, seeds, client, progress: bool = True) -> dict:
+    """Prepare the beds whose bed.npz is missing, one Dask task each."""
+    todo = [(Path(d), s) for d, s in zip(bed_dirs, seeds, strict=True)
+            if not (Path(d) / "bed.npz").exists()]
+    out = {"done": [], "skipped": [str(d) for d in bed_dirs if (Path(d) / "bed.npz").exists()],
+           "failed": []}
+    if not todo:
+        return out
+    for d, _ in todo:
+        d.mkdir(parents=True, exist_ok=True)
+    text = json.dumps(doc)
+    futures = [client.submit(bed_task, text, rep, str(d), int(s), pure=False,
+                             key=f"bed-{d.name}") for d, s in todo]
+    for r in _collect(client, futures, "beds", progress):
+        (out["done"] if r["ok"] else out["failed"]).append(r)
     return out

@@ -204,3 +204,165 @@ def fit_attenuation(impacts: list[dict], diameter_m: float, projectile_diameter_
             "warnings": warn, **(meta or {})}
     law = AttenuationLaw(a0, g1, b0, g2, cov, source="dem fit (this project)", meta=info)
     return AttenuationFit(law, prof, zs, betas, berrs, warn, speed_mps, tuple(z_range), r_max)
+
+
+# ---------------------------------------------------------------------------- validity
+#: The fitted Gaussian at the deepest fitted depth may keep at most this fraction of its axis
+#: value at the wall. The paper's bed (R = 20 d, impacts within 1 d of the axis) keeps ~15 % at
+#: z~ = 19 (beta = 0.0052); with that beta the beds of 8, 12, 16 d
+#: (k 4-10x too large, reports/accuracy_cost, bed size) keep 78, 53, 31 %.
+WALL_AMPLITUDE_MAX = 0.20
+#: The paper's law holds below z~ = 10 only approximately (its fits use 10 < z~ < 20).
+LAW_Z_MIN = 10.0
+#: Fewest impacts per speed for a k whose impact-to-impact scatter is ~10 % or less
+#: (reports/accuracy_cost, number of impacts: 43 % with 1, 13 % with 3, 7 % with 5).
+MIN_IMPACTS = 5
+#: Gap between the deepest fitted bin's centre and the floor, in diameters: the floor's
+#: reflection shows in bins closer than that (docs/lammps_reference.md: 1.5-3.5 d).
+FLOOR_GAP_MIN_D = 1.5
+
+
+def validity_checks(fit: AttenuationFit, impacts: list[dict], scene_doc: dict) -> list[dict]:
+    """What an attenuation fit can check about itself, each as {check, ok, message}.
+
+    - ``wall``: the Gaussian width at the deepest fitted depth against the distance from the
+      impact axis to the nearest side wall (:data:`WALL_AMPLITUDE_MAX`);
+    - ``depth_range``: the fit range against the law's range of validity (z~ > 10) and the
+      bed's thickness (the deepest bin at least :data:`FLOOR_GAP_MIN_D` above the floor);
+    - ``bounds``: parameters at a bound of their fit;
+    - ``impacts``: impacts at the fit speed (:data:`MIN_IMPACTS`).
+
+    A failed check's message says, in words, what is biased and what to change.
+    """
+    d = float(scene_doc["particles"]["diameter_m"])
+    out = []
+    # -- the side wall
+    walls = scene_doc.get("walls", [])
+    radii = [w["radius_m"] for w in walls if w.get("type") == "cylinder"]
+    boxes = [w for w in walls if w.get("type") == "box"]
+    offsets = [float(np.hypot(*np.asarray(i["impact_xy_m"], float))) for i in impacts
+               if "impact_xy_m" in i] or [0.0]
+    if radii:
+        wall_d = (min(radii) - max(offsets)) / d
+    elif boxes:
+        lo, hi = np.asarray(boxes[0]["lower_m"]), np.asarray(boxes[0]["upper_m"])
+        wall_d = (min(hi[0] - lo[0], hi[1] - lo[1]) / 2 - max(offsets)) / d
+    else:
+        wall_d = math.inf
+    z_deep = float(np.max(fit.beta_z[(fit.beta_z > fit.z_range[0]) & (fit.beta_z < fit.z_range[1])])) \
+        if len(fit.beta_z) else float(fit.z_range[1])
+    beta = float(fit.law.beta(z_deep))
+    if np.isfinite(wall_d) and beta > 0:
+        amp = math.exp(-beta * wall_d**2)
+        sigma = 1.0 / math.sqrt(2.0 * beta)
+        need = math.sqrt(math.log(1 / WALL_AMPLITUDE_MAX) / beta)
+        ok = amp <= WALL_AMPLITUDE_MAX
+        msg = (f"the profile at z~ = {z_deep:g} is {sigma:.1f} d wide (sigma of the fitted "
+               f"Gaussian), the wall is {wall_d:.1f} d away, where it still has {amp:.0%} of its "
+               "axis value")
+        msg += (": the wall is far enough" if ok else
+                f": beta and gamma2 are biased (beta too small, k too large); use a bed of "
+                f"radius >= {need + max(offsets) / d:.0f} d")
+        out.append({"check": "wall", "ok": ok, "message": msg, "amplitude_at_wall": amp,
+                    "wall_distance_d": wall_d, "sigma_d": sigma, "z_tilde": z_deep})
+    # -- the depth range
+    surf = [float(i["surface_z_m"]) for i in impacts if "surface_z_m" in i]
+    floor = [w["point_m"][2] for w in walls if w.get("type") == "plane"
+             and abs(w.get("normal", [0, 0, 1])[2]) > 0.99] + \
+        [b["lower_m"][2] for b in boxes]
+    thick = (np.median(surf) - max(floor)) / d if surf and floor else math.nan
+    zb = fit.beta_z
+    used = zb[(zb > fit.z_range[0]) & (zb < fit.z_range[1])] if len(zb) else np.array([])
+    deepest = float(used.max()) if len(used) else float(fit.z_range[1])
+    probs = []
+    if fit.z_range[1] <= LAW_Z_MIN:
+        probs.append(f"the fit range {fit.z_range[0]:g} < z~ < {fit.z_range[1]:g} lies above "
+                     f"z~ = {LAW_Z_MIN:g}, where the paper's law (fitted over 10 < z~ < 20) "
+                     "begins: the exponents describe the near-surface region, and k for the "
+                     "lab (Z~ = 70) extrapolates beta from there")
+    elif fit.z_range[0] < LAW_Z_MIN:
+        probs.append(f"the fit range starts at z~ = {fit.z_range[0]:g}, above z~ = "
+                     f"{LAW_Z_MIN:g} where the paper's law begins")
+    if np.isfinite(thick) and deepest > thick - FLOOR_GAP_MIN_D:
+        probs.append(f"the deepest fitted bin (z~ = {deepest:g}) is {thick - deepest:.1f} d "
+                     f"above the floor of a {thick:.1f} d thick bed: its peak carries the "
+                     f"floor's reflection; use a bed >= {deepest + 3.5:.0f} d thick or a "
+                     "shallower fit range")
+    out.append({"check": "depth_range", "ok": not probs, "bed_thickness_d": thick,
+                "message": "; ".join(probs) if probs else
+                (f"fit range {fit.z_range[0]:g} < z~ < {fit.z_range[1]:g} inside the law's range "
+                 f"and {thick - deepest:.1f} d above the floor of a {thick:.1f} d bed")})
+    # -- parameters at bounds
+    out.append({"check": "bounds", "ok": not fit.warnings,
+                "message": "; ".join(fit.warnings) if fit.warnings else
+                "no parameter at a bound of its fit"})
+    # -- impacts
+    n = fit.profiles[fit.speed_mps].n_impacts
+    ok = n >= MIN_IMPACTS
+    out.append({"check": "impacts", "ok": ok, "n_impacts": n,
+                "message": f"{n} impact(s) at {fit.speed_mps:g} m/s" + (
+                    "" if ok else f": k scatters by ~13 % with 3 impacts and ~43 % with 1 "
+                    f"(reports/accuracy_cost); use >= {MIN_IMPACTS} for ~7 %")})
+    return out
+
+
+# ---------------------------------------------------------------------------- several beds
+def combine_beds(laws, names=None):
+    """One attenuation law from the fits of several independent beds.
+
+    The parameters are the mean of the per-bed fits (equal weights: the beds are exchangeable
+    realisations of one preparation). Their covariance has two parts:
+
+    - ``fit``: C_fit = (1/N^2) sum_b C_b, what the mean's covariance would be if the beds did
+      not differ (each fit's own error);
+    - ``beds``: C_beds = S/N - C_fit, projected onto the positive semi-definite matrices, S the
+      sample covariance of the per-bed parameters (ddof = 1): the extra scatter between beds
+      that a single bed's fit error leaves out (a moment estimator, as DerSimonian & Laird's
+      with equal weights).
+
+    The law's covariance is C_fit + C_beds (at least S/N where the beds scatter more than their
+    fits say); both parts are kept in ``meta['covariance_components']`` so that k's error budget
+    can name the bed term. With N beds, S has N - 1 degrees of freedom: an interval from it is a
+    t(N - 1) interval, wider than the normal one (the report says so).
+
+    Parameters
+    ----------
+    laws : list of labkit.attenuation.AttenuationLaw
+        One per bed (at least 2).
+    names : list of str, optional
+        The beds' names, kept in the law's provenance.
+    """
+    from labkit.attenuation import PARAM_NAMES, AttenuationLaw
+
+    if len(laws) < 2:
+        raise ValueError("combine_beds needs at least 2 beds")
+    vals = np.array([law.values for law in laws], float)
+    n = len(laws)
+    mean = vals.mean(0)
+    c_fit = sum(law.cov for law in laws) / n**2
+    s = np.cov(vals, rowvar=False, ddof=1)
+    w, v = np.linalg.eigh(s / n - c_fit)
+    c_beds = (v * np.clip(w, 0.0, None)) @ v.T
+    c_beds = 0.5 * (c_beds + c_beds.T)
+    cov = c_fit + c_beds
+    names = list(names or [f"bed_{k:02d}" for k in range(n)])
+    meta = dict(laws[0].meta)
+    meta.update({
+        "n_beds": n, "combination": "mean of per-bed fits; covariance = fit errors + scatter "
+        "between beds (dem.fit.combine_beds)",
+        "covariance_components": {"order": list(PARAM_NAMES), "fit": c_fit.tolist(),
+                                  "beds": c_beds.tolist()},
+        "per_bed": [{"bed": nm, **{p: {"value": float(law.values[i]),
+                                       "stderr": float(np.sqrt(law.cov[i, i]))}
+                                   for i, p in enumerate(PARAM_NAMES)},
+                     "valid": law.meta.get("valid", True)}
+                    for nm, law in zip(names, laws, strict=True)],
+        "between_bed_sd": dict(zip(PARAM_NAMES, np.sqrt(np.diag(s)).tolist(), strict=True)),
+        "valid": all(law.meta.get("valid", True) for law in laws),
+        "validity": [{"bed": nm, **c} for nm, law in zip(names, laws, strict=True)
+                     for c in law.meta.get("validity", [])],
+    })
+    n_imp = [law.meta.get("n_impacts", {}) for law in laws]
+    meta["n_impacts"] = {k: sum(int(d.get(k, 0)) for d in n_imp) for k in n_imp[0]}
+    return AttenuationLaw(*mean, cov=cov, source=f"dem fit (this project), {n} beds combined",
+                          meta=meta)

@@ -8,7 +8,7 @@ import numpy as np
 
 from .scene import Scene
 
-__all__ = ["pour_positions", "bed_surface"]
+__all__ = ["pour_positions", "bed_surface", "packing_profile"]
 
 
 def _container(scene: Scene):
@@ -66,6 +66,30 @@ def pour_positions(scene: Scene, spacing: float, rng: np.random.Generator):
 
 
 
+def packing_profile(x, r, axis_xy=(0.0, 0.0), radius=None, slab=None):
+    """Packing fraction in horizontal slabs within ``radius`` of the axis [-], exact
+    sphere-slab volumes.
+
+    Parameters as :func:`bed_surface`. Returns (slab centres z [m], phi, top of the highest
+    sphere [m], bottom of the lowest [m])."""
+    d = 2 * float(np.mean(r))
+    rho = np.hypot(x[:, 0] - axis_xy[0], x[:, 1] - axis_xy[1])
+    if radius is None:
+        radius = max(float(rho.max()) - 2 * d, 2 * d)
+    sel = rho < radius
+    xs, rs = x[sel, 2], r[sel]
+    slab = slab or d / 4
+    z0, z1 = float((xs - rs).min()), float((xs + rs).max())
+    edges = np.arange(z0, z1 + slab, slab)
+    lo, hi = edges[:-1], edges[1:]
+    # volume of each sphere between lo and hi: pi * int (r^2 - (z - zc)^2) dz
+    a = np.clip(lo[None, :] - xs[:, None], -rs[:, None], rs[:, None])
+    b = np.clip(hi[None, :] - xs[:, None], -rs[:, None], rs[:, None])
+    vol = np.pi * (rs[:, None] ** 2 * (b - a) - (b**3 - a**3) / 3)
+    phi = vol.sum(0) / (np.pi * radius**2 * slab)
+    return (lo + hi) / 2, phi, z1, z0
+
+
 def bed_surface(x, r, axis_xy=(0.0, 0.0), radius=None, slab=None, fraction=0.5):
     """Height of the bed's top surface [m]: where the packing fraction, averaged in horizontal
     slabs within ``radius`` of the axis, falls to ``fraction`` of its bulk value (the median of
@@ -82,23 +106,7 @@ def bed_surface(x, r, axis_xy=(0.0, 0.0), radius=None, slab=None, fraction=0.5):
     slab : float, optional
         Slab thickness [m]; default a quarter of the mean diameter.
     """
-    d = 2 * float(np.mean(r))
-    rho = np.hypot(x[:, 0] - axis_xy[0], x[:, 1] - axis_xy[1])
-    if radius is None:
-        radius = max(float(rho.max()) - 2 * d, 2 * d)
-    sel = rho < radius
-    xs, rs = x[sel, 2], r[sel]
-    slab = slab or d / 4
-    z0, z1 = float((xs - rs).min()), float((xs + rs).max())
-    edges = np.arange(z0, z1 + slab, slab)
-    lo, hi = edges[:-1], edges[1:]
-    # volume of each sphere between lo and hi: pi * int (r^2 - (z - zc)^2) dz
-    a = np.clip(lo[None, :] - xs[:, None], -rs[:, None], rs[:, None])
-    b = np.clip(hi[None, :] - xs[:, None], -rs[:, None], rs[:, None])
-    vol = np.pi * (rs[:, None] ** 2 * (b - a) - (b**3 - a**3) / 3)
-    phi = vol.sum(0) / (np.pi * radius**2 * slab)
-    mid = (lo + hi) / 2
-    top = float((xs + rs).max())
+    mid, phi, top, z0 = packing_profile(x, r, axis_xy, radius, slab)
     bulk = float(np.median(phi[(mid > z0 + 0.25 * (top - z0)) & (mid < z0 + 0.6 * (top - z0))]))
     above = np.nonzero(phi < fraction * bulk)[0]
     # the first slab from the top downwards where phi reaches the threshold

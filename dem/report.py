@@ -29,6 +29,13 @@ def _save(fig, path: Path) -> Path:
     return path.with_suffix(".png")
 
 
+def _t68(dof: int) -> float:
+    """Half-width of the central 68.27 % interval of Student's t with ``dof`` degrees, in sd."""
+    from scipy import stats
+
+    return float(stats.t.ppf(0.5 + 0.6826894921370859 / 2, dof))
+
+
 def write_dem_report(run_dir, report_dir, summary: dict) -> Path:
     """Write figures, attenuation.json (copy) and index.html into ``report_dir``."""
     from labkit.attenuation import AttenuationLaw
@@ -38,8 +45,9 @@ def write_dem_report(run_dir, report_dir, summary: dict) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     law = AttenuationLaw.read_json(run_dir / "attenuation.json")
     (out / "attenuation.json").write_text((run_dir / "attenuation.json").read_text())
-    impacts = load_impacts(run_dir)
-    z = np.load(run_dir / "bed.npz")
+    bed_dirs = sorted(p for p in run_dir.glob("bed_*") if p.is_dir()) or [run_dir]
+    impacts = [i for d in bed_dirs for i in load_impacts(d)]
+    z = np.load(bed_dirs[0] / "bed.npz")
     doc = json.loads(str(z["scene_toml"]))
     d = doc["particles"]["diameter_m"]
     prof = ensemble_profiles(impacts, d, d)
@@ -128,6 +136,54 @@ def write_dem_report(run_dir, report_dir, summary: dict) -> Path:
             (figs["fig3c"], "Fig. 3c: the Gaussian coefficient beta against depth"),
             (figs["fig2b"], "Fig. 2b: acceleration on the axis against time")))
     warn = "".join(f"<li>{html.escape(w)}</li>" for w in law.meta.get("warnings", []))
+    checks = law.meta.get("validity", [])
+    failed = [c for c in checks if not c.get("ok", True)]
+    check_rows = "".join(
+        f"<tr><td>{html.escape(str(c.get('bed', '')))}</td><td>{html.escape(c['check'])}</td>"
+        f"<td>{'passed' if c['ok'] else '<b>FAILED</b>'}</td><td>{html.escape(c['message'])}</td>"
+        "</tr>" for c in checks)
+    smoke = law.meta.get("smoke_test", "")
+    banner = ""
+    if smoke:
+        banner += f"<p class='warn'><b>This preset is {html.escape(smoke)}.</b></p>"
+    if failed:
+        banner += ("<p class='warn'><b>The fit fails {} of its validity checks</b>: ".format(
+            len(failed)) + "; ".join(html.escape(c["message"]) for c in failed) + ".</p>")
+    validity = (f"<h2>Validity checks</h2><table><tr><th>bed</th><th>check</th><th>result</th>"
+                f"<th>what it says</th></tr>{check_rows}</table>") if checks else ""
+    beds_html = ""
+    per_bed = law.meta.get("per_bed", [])
+    if per_bed:
+        kb = []
+        for b in per_bed:
+            from labkit.attenuation import AttenuationLaw as _L
+
+            lb = _L.from_errors(b["beta0"]["value"], b["beta0"]["stderr"], b["gamma2"]["value"],
+                                b["gamma2"]["stderr"])
+            kb.append(k_from_attenuation(lb).k)
+        rows_b = "".join(
+            f"<tr><td>{html.escape(b['bed'])}</td>" + "".join(
+                f"<td>{b[n]['value']:.4g} &plusmn; {b[n]['stderr']:.2g}</td>" for n in
+                ("alpha0", "gamma1", "beta0", "gamma2")) + f"<td>{kk:.4f}</td></tr>"
+            for b, kk in zip(per_bed, kb, strict=True))
+        sd = law.meta.get("between_bed_sd", {})
+        comp = klin.components
+        beds_html = (
+            f"<h2>{len(per_bed)} beds</h2><table><tr><th>bed</th><th>alpha0</th><th>gamma1</th>"
+            f"<th>beta0</th><th>gamma2</th><th>k (lab)</th></tr>{rows_b}"
+            f"<tr><td><b>combined</b></td>" + "".join(
+                f"<td><b>{getattr(law, n):.4g} &plusmn; {law.stderr[n]:.2g}</b></td>" for n in
+                ("alpha0", "gamma1", "beta0", "gamma2")) + f"<td><b>{klin.k:.4f}</b></td></tr>"
+            "</table>"
+            f"<p>Scatter between beds (sample sd): " + ", ".join(
+                f"{k} {v:.3g}" for k, v in sd.items()) + f"; k scatters by {np.std(kb, ddof=1):.4f}"
+            f". The combined law is the mean of the per-bed fits; its covariance is the fits' "
+            "own errors plus the scatter between beds beyond them (dem.fit.combine_beds). Of k's "
+            f"variance, {comp.get('fit', float('nan')):.0%} comes from the fits' errors and "
+            f"{comp.get('beds', float('nan')):.0%} from the scatter between beds. With "
+            f"{len(per_bed)} beds that scatter is known with {len(per_bed) - 1} degrees of "
+            "freedom: a 68 % interval from it is a t interval, about "
+            f"{_t68(len(per_bed) - 1):.2f} standard errors wide on each side.</p>")
     sens = summary.get("surface_sensitivity", {})
     sens_rows = "".join(
         f"<tr><td>surface {k} d</td>" + "".join(
@@ -140,8 +196,10 @@ def write_dem_report(run_dir, report_dir, summary: dict) -> Path:
     page = f"""<!doctype html><html><head><meta charset="utf-8"><title>DEM reproduction:
 {html.escape(summary.get('preset', ''))}</title><style>body{{font-family:sans-serif;max-width:1100px;
 margin:2em auto}} table{{border-collapse:collapse}} td,th{{border:1px solid #ccc;padding:3px 8px}}
-figure{{display:inline-block;width:48%;margin:0.5%}} img{{width:100%}}</style></head><body>
+figure{{display:inline-block;width:48%;margin:0.5%}} img{{width:100%}}
+.warn{{background:#fff6e0;border-left:4px solid #e0a000;padding:.4em .8em}}</style></head><body>
 <h1>DEM reproduction of the attenuation law: preset {html.escape(summary.get('preset', ''))}</h1>
+{banner}
 <p>{summary.get('bed', {}).get('n', '?')} bed particles; impacts done {summary['ensemble']['done']},
 reused {summary['ensemble']['skipped']}, failed {len(summary['ensemble']['failed'])}; ensemble wall time
 {summary['ensemble']['wall_s']:.0f} s, total {summary.get('wall_s', float('nan')):.0f} s.</p>
@@ -152,6 +210,8 @@ reused {summary['ensemble']['skipped']}, failed {len(summary['ensemble']['failed
 &plusmn; 0.013.</p>
 <p>Surface (z = 0): {html.escape(law.meta.get('surface', ''))}. Observable:
 {html.escape(law.meta.get('observable', ''))}; alpha~ = alpha_peak / (V/T), T = sqrt(D/g).</p>
+{beds_html}
+{validity}
 {sens_html}
 {f"<p>Fit warnings:</p><ul>{warn}</ul>" if warn else ""}
 {imgs}

@@ -25,13 +25,21 @@ import numpy as np
 from . import __version__
 from .engine import Simulation, run_pour, save_checkpoint
 from .ensemble import plan_impacts, run_ensemble
-from .fit import fit_attenuation, load_impacts
+from .fit import fit_attenuation, load_impacts, validity_checks
 from .run import initial_state
 from .scene import PourStage, SceneError, parse_scene
 
-__all__ = ["load_preset", "prepare_bed", "reproduce", "refit", "PRESETS"]
+__all__ = ["load_preset", "prepare_bed", "reproduce", "refit", "PRESETS", "SMOKE_TEST_NOTE"]
+
+#: What the output of a smoke-test preset says.
+SMOKE_TEST_NOTE = ("a smoke test, not a law: this preset checks the pipeline end to end on a bed "
+                   "too small and too thin for the attenuation law (see the failed checks); "
+                   "use --preset paper for numbers")
 
 PRESETS = ("quick", "paper")
+#: Optional keys of [reproduce]: ``smoke_test = true`` marks a preset that checks the pipeline
+#: but cannot give the law (a bed too small; its report and output say so).
+_REP_OPTIONAL = {"smoke_test"}
 _REP_KEYS = {"speeds_mps", "impacts_per_speed", "impact_radius_m", "duration_s",
              "pour_stiffness_Npm", "pour_restitution", "pour_dt_fraction", "pour_min_time_s",
              "pour_max_time_s", "pour_ke_threshold_J", "pour_drag_kgps", "relax_time_s",
@@ -51,7 +59,7 @@ def load_preset(preset) -> tuple[dict, dict, str]:
     rep = doc.pop("reproduce", None)
     if rep is None:
         raise SceneError(f"{preset}: a preset needs a [reproduce] table")
-    extra = set(rep) - _REP_KEYS
+    extra = set(rep) - _REP_KEYS - _REP_OPTIONAL
     if extra:
         raise SceneError(f"{preset}: reproduce: unknown key(s) {sorted(extra)}")
     missing = _REP_KEYS - set(rep)
@@ -61,8 +69,13 @@ def load_preset(preset) -> tuple[dict, dict, str]:
     return doc, rep, name
 
 
-def prepare_bed(doc: dict, rep: dict, out_dir, progress: bool = True) -> tuple[Path, dict]:
-    """Pour (soft), relax (stiff + drag), run free; checkpoint ``bed.npz`` in ``out_dir``."""
+def prepare_bed(doc: dict, rep: dict, out_dir, progress: bool = True,
+                threads: int | None = None) -> tuple[Path, dict]:
+    """Pour (soft), relax (stiff + drag), run free; checkpoint ``bed.npz`` in ``out_dir``.
+
+    The pour's time step is ``pour_dt_fraction`` of the soft contact time (0.1 in the presets:
+    the bed's packing-fraction profile matches that of a pour at t_c / 33 to +/- 0.005 and its
+    surface to 0.03 d, in a third of the time; reports/accuracy_cost, bed preparation)."""
     out = Path(out_dir)
     path = out / "bed.npz"
     info_path = out / "bed.json"
@@ -76,16 +89,17 @@ def prepare_bed(doc: dict, rep: dict, out_dir, progress: bool = True) -> tuple[P
     soft.pop("probes", None)
     sc_soft = parse_scene(soft, json.dumps(soft))
     t0 = time.perf_counter()
-    sim = Simulation(sc_soft, initial_state(sc_soft, spacing=1.05))
+    sim = Simulation(sc_soft, initial_state(sc_soft, spacing=1.05), threads=threads)
     pour = run_pour(sim, PourStage(ke_threshold_J=rep["pour_ke_threshold_J"],
                                    max_time_s=rep["pour_max_time_s"],
                                    min_time_s=rep["pour_min_time_s"],
                                    relax_damping_kgps=rep["pour_drag_kgps"]), progress)
-    return relax_bed(sim.state, doc, rep, out, progress, t0, {"pour": pour})
+    return relax_bed(sim.state, doc, rep, out, progress, t0, {"pour": pour}, threads)
 
 
 def relax_bed(state, doc: dict, rep: dict, out_dir, progress: bool = True,
-              t0: float | None = None, info: dict | None = None) -> tuple[Path, dict]:
+              t0: float | None = None, info: dict | None = None,
+              threads: int | None = None) -> tuple[Path, dict]:
     """Relax a bed with the scene's own (stiff) law and viscous drag, then run it free
     (docs/lammps_reference.md: a bed settled with another stiffness "pops" otherwise); checkpoint
     ``bed.npz`` in ``out_dir`` for the full scene (with probes), which the impacts load.
@@ -95,7 +109,7 @@ def relax_bed(state, doc: dict, rep: dict, out_dir, progress: bool = True,
     t0 = time.perf_counter() if t0 is None else t0
     stiff = {k: v for k, v in doc.items() if k != "probes"}
     sc = parse_scene(stiff, json.dumps(stiff))
-    sim2 = Simulation(sc, state)
+    sim2 = Simulation(sc, state, threads=threads)
     relax = run_pour(sim2, PourStage(ke_threshold_J=1e-30, max_time_s=rep["relax_time_s"],
                                      min_time_s=rep["relax_time_s"],
                                      relax_damping_kgps=rep["relax_drag_kgps"]), progress)
@@ -107,7 +121,7 @@ def relax_bed(state, doc: dict, rep: dict, out_dir, progress: bool = True,
             "kinetic_J": e["kinetic_J"], "n": int(bed.n),
             "top_z_m": float((bed.x[:, 2] + bed.r).max())}
     full = parse_scene(doc, json.dumps(doc))
-    sim_full = Simulation(full, bed, dt=sim2.dt)
+    sim_full = Simulation(full, bed, dt=sim2.dt, threads=threads)
     path = out / "bed.npz"
     save_checkpoint(path, sim_full, {"note": "settled bed", "bed": info, "reproduce": rep})
     (out / "bed.json").write_text(json.dumps(info, indent=2, default=float))
@@ -115,24 +129,70 @@ def relax_bed(state, doc: dict, rep: dict, out_dir, progress: bool = True,
 
 
 def reproduce(preset, out_dir, scheduler: str | None = None, n_workers: int | None = None,
-              progress: bool = True, report_dir=None) -> dict:
-    """Run (or resume) a preset end to end; returns a summary and writes the report."""
+              progress: bool = True, report_dir=None, beds: int = 1) -> dict:
+    """Run (or resume) a preset end to end; returns a summary and writes the report.
+
+    ``beds`` > 1: that many independent beds (bed k poured with particles.seed + k, its impact
+    points drawn from their own stream), each in ``out_dir/bed_KK/`` with its impacts and its
+    own fit; the combined law (:func:`dem.fit.combine_beds`: the mean of the per-bed fits, its
+    covariance the fits' errors plus the scatter between beds) goes to
+    ``out_dir/attenuation.json``. The beds are poured as Dask tasks, one thread each; with one
+    bed the pour runs in this process, on every available CPU.
+    """
+    from .ensemble import dask_client, run_beds
+
+    if not isinstance(beds, int) or beds < 1:
+        raise ValueError(f"beds: expected an integer >= 1, got {beds!r}")
     doc, rep, name = load_preset(preset)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    bed, bed_info = prepare_bed(doc, rep, out, progress)
+    seed = int(doc["particles"].get("seed", 0))
+    bed_dirs = [out] if beds == 1 else [out / f"bed_{b:02d}" for b in range(beds)]
     scene_doc = json.dumps(doc)
-    specs = plan_impacts(out, rep["speeds_mps"], rep["impacts_per_speed"],
-                         rep["impact_radius_m"], doc["particles"].get("seed", 0))
+    summary = {"preset": name, "beds": beds, "dem": __version__, "numba": numba.__version__}
+    need_pool = beds > 1 and any(not (d / "bed.npz").exists() for d in bed_dirs)
+    bed_infos = {}
+    if beds == 1:
+        bed_path, bed_infos[str(out)] = prepare_bed(doc, rep, out, progress)
     t1 = time.perf_counter()
-    ens = run_ensemble(bed, scene_doc, specs, rep["duration_s"], scheduler, n_workers, progress)
-    t2 = time.perf_counter()
-    summary = {"preset": name, "bed": bed_info, "ensemble": {
-        "done": len(ens["done"]), "skipped": len(ens["skipped"]), "failed": ens["failed"],
-        "wall_s": t2 - t1}, "dem": __version__, "numba": numba.__version__}
-    fit_out = refit(out, out / "attenuation.json", rep=rep, doc=doc)
+    jobs = []
+    for b, d in enumerate(bed_dirs):
+        jobs.append((d / "bed.npz", plan_impacts(d, rep["speeds_mps"], rep["impacts_per_speed"],
+                                                 rep["impact_radius_m"], seed, bed=b)))
+    need_impacts = any(not Path(s.path).exists() for _, sp in jobs for s in sp)
+    ens = {"done": [], "skipped": [s.path for _, sp in jobs for s in sp], "failed": []}
+    bed_run = {"done": [], "skipped": [str(d) for d in bed_dirs], "failed": []}
+    t2 = t1
+    if need_pool or need_impacts:
+        with dask_client(scheduler, n_workers) as client:
+            if beds > 1:
+                bed_run = run_beds(doc, rep, bed_dirs, [seed + b for b in range(beds)], client,
+                                   progress)
+                for r in bed_run["done"]:
+                    bed_infos[str(Path(r["path"]).parent)] = r["info"]
+            t2 = time.perf_counter()
+            ok = [(bp, sp) for bp, sp in jobs if Path(bp).exists()]
+            ens = run_ensemble(None, scene_doc if beds == 1 else None, None, rep["duration_s"],
+                               progress=progress, client=client, jobs=ok)
+    t3 = time.perf_counter()
+    for d in bed_dirs:
+        if str(d) not in bed_infos and (d / "bed.json").exists():
+            bed_infos[str(d)] = json.loads((d / "bed.json").read_text())
+    summary["bed"] = bed_infos.get(str(bed_dirs[0]), {})
+    summary["bed_preparation"] = {"wall_s": (t1 - t0) + (t2 - t1), "done": len(bed_run["done"]),
+                                  "skipped": len(bed_run["skipped"]),
+                                  "failed": bed_run["failed"],
+                                  "per_bed_wall_s": {Path(k).name: v.get("wall_s")
+                                                     for k, v in bed_infos.items()}}
+    summary["ensemble"] = {"done": len(ens["done"]), "skipped": len(ens["skipped"]),
+                           "failed": ens["failed"], "wall_s": t3 - t2}
+    if beds == 1:
+        fit_out = refit(out, out / "attenuation.json", rep=rep, doc=doc)
+    else:
+        fit_out = refit_beds(out, bed_dirs, rep=rep, doc=doc)
     summary.update(fit_out)
+    summary.update(k_lab_summary(out / "attenuation.json"))
     summary["wall_s"] = time.perf_counter() - t0
     (out / "reproduce.json").write_text(json.dumps(summary, indent=2, default=float))
     from .report import write_dem_report
@@ -141,6 +201,51 @@ def reproduce(preset, out_dir, scheduler: str | None = None, n_workers: int | No
     summary["report"] = str(write_dem_report(out, rdir, summary))
     (out / "reproduce.json").write_text(json.dumps(summary, indent=2, default=float))
     return summary
+
+
+def k_lab_summary(attenuation_path) -> dict:
+    """k for the lab geometry (labkit.model.k_from_attenuation, linear) from a law file, as
+    numbers and as a line of text (with the share of the bed-to-bed scatter, if any)."""
+    from labkit.attenuation import AttenuationLaw
+    from labkit.model import k_from_attenuation
+
+    est = k_from_attenuation(AttenuationLaw.read_json(attenuation_path))
+    text = f"{est.k:.4f} +/- {est.k_err:.4f}"
+    if est.components:
+        text += (f" (of its variance: fit errors {est.components['fit']:.0%}, scatter between "
+                 f"beds {est.components['beds']:.0%})")
+    return {"k_lab": text, "k_lab_value": est.k, "k_lab_err": est.k_err,
+            "k_lab_components": est.components}
+
+
+def refit_beds(run_dir, bed_dirs, rep: dict | None = None, doc: dict | None = None) -> dict:
+    """Fit each bed of a several-bed run (its own attenuation.json) and combine them into
+    ``run_dir/attenuation.json`` (:func:`dem.fit.combine_beds`)."""
+    from labkit.attenuation import AttenuationLaw
+
+    from .fit import combine_beds
+
+    run_dir = Path(run_dir)
+    per_bed, laws, flags = [], [], []
+    for d in bed_dirs:
+        if not list(Path(d).glob("impact_*.npz")):
+            per_bed.append({"bed": Path(d).name, "error": "no impacts"})
+            continue
+        r = refit(d, Path(d) / "attenuation.json", rep=rep, doc=doc)
+        law = AttenuationLaw.read_json(Path(d) / "attenuation.json")
+        laws.append(law)
+        per_bed.append({"bed": Path(d).name, "law": r["law"], "flags": r["flags"]})
+        flags += [f"{Path(d).name}: {m}" for m in r["flags"]]
+    if not laws:
+        raise ValueError(f"{run_dir}: no bed with impacts to fit")
+    combined = combine_beds(laws, names=[p["bed"] for p in per_bed if "law" in p])
+    if rep and rep.get("smoke_test"):
+        combined.meta["smoke_test"] = SMOKE_TEST_NOTE
+    combined.write_json(run_dir / "attenuation.json")
+    (run_dir / "reproduce_settings.json").write_text(json.dumps(rep, indent=2))
+    return {"attenuation": str(run_dir / "attenuation.json"), "law": combined.to_dict(),
+            "per_bed": per_bed, "flags": flags, "fit_warnings": [],
+            "smoke_test": SMOKE_TEST_NOTE if rep and rep.get("smoke_test") else ""}
 
 
 def refit(run_dir, out_path, rep: dict | None = None, doc: dict | None = None) -> dict:
@@ -159,6 +264,12 @@ def refit(run_dir, out_path, rep: dict | None = None, doc: dict | None = None) -
     fit = fit_attenuation(impacts, d, d, rep["fit_speed_mps"], tuple(rep["fit_z_range"]),
                           rep["fit_r_max"], meta={"scene_hash": scene.hash, "dem": __version__,
                                                   "numba": numba.__version__})
+    checks = validity_checks(fit, impacts, doc)
+    failed = [c for c in checks if not c["ok"]]
+    fit.law.meta["validity"] = checks
+    fit.law.meta["valid"] = not failed
+    if rep.get("smoke_test"):
+        fit.law.meta["smoke_test"] = SMOKE_TEST_NOTE
     fit.law.write_json(out_path)
     (run_dir / "reproduce_settings.json").write_text(json.dumps(rep, indent=2))
     # how much the surface definition moves the numbers (docs/lammps_reference.md: as much as gamma1's error)
@@ -173,5 +284,7 @@ def refit(run_dir, out_path, rep: dict | None = None, doc: dict | None = None) -
         sens[f"{off:+g}"] = {n: {"value": getattr(f2.law, n), "stderr": f2.law.stderr[n]}
                              for n in ("alpha0", "gamma1", "beta0", "gamma2")}
     return {"attenuation": str(out_path), "law": fit.law.to_dict(), "fit_warnings": fit.warnings,
-            "surface_sensitivity": sens}
+            "surface_sensitivity": sens, "validity": checks,
+            "flags": [c["message"] for c in failed],
+            "smoke_test": SMOKE_TEST_NOTE if rep.get("smoke_test") else ""}
 

@@ -29,6 +29,7 @@ from .contact import (
 )
 from .scene import Scene
 from .state import State
+from .threads import ThreadGovernor
 
 __all__ = ["Simulation", "DemInstability", "WallBreach", "contact_time", "time_step"]
 
@@ -93,7 +94,9 @@ class Simulation:
     skin : float, optional
         Verlet skin [m]; default 0.2 mean diameters.
     threads : int, optional
-        numba threads (default: all cores).
+        numba threads, fixed; default: :class:`dem.threads.ThreadGovernor` (the CPUs this
+        process may use, one thread below dem.threads.SERIAL_BELOW particles, and the faster
+        count when the machine is shared).
     max_overlap : float
         Instability threshold: overlap / diameter [-].
     check_every : int
@@ -117,8 +120,7 @@ class Simulation:
         self.state = state
         self.dt = float(dt if dt is not None else time_step(scene))
         self.skin = float(skin if skin is not None else 0.2 * scene.particles.diameter_m)
-        if threads is not None:
-            numba.set_num_threads(int(threads))
+        self.governor = ThreadGovernor(threads, state.n)
         self.max_overlap = max_overlap
         self.check_every = check_every
         self.reorder = reorder
@@ -204,6 +206,7 @@ class Simulation:
         if self.friction:
             plan.append("_kick_rot")
         out = {"kernels": plan, "law": self.scene.contact.law, "reach_m": self.reach,
+               "threads": self.governor.describe(),
                "gravity": bool(np.any(self.g)), "probes": sorted(self.scene.probes)}
         if self.fused:
             out["fused"] = "_pair_forces_half also runs the walls and the second kick, in one pass"
@@ -431,6 +434,10 @@ class Simulation:
         s = self.state
         dt, half = self.dt, 0.5 * self.dt
         half_skin2 = (0.5 * self.skin) ** 2
+        gov = self.governor
+        gov.apply()  # another simulation in this process may have set another count
+        gov.start_block(s.step)
+        next_block = s.step + gov.block_steps
         for k in range(n_steps):
             if self.friction:
                 K._kick_rot(s.w, self.tq, self.inv_I, half, s.active)
@@ -450,9 +457,14 @@ class Simulation:
                 self.check()
             if bar is not None and (k & 255) == 255:
                 bar.update(256)
+            if s.step >= next_block:
+                gov.end_block(s.step)
+                gov.start_block(s.step)
+                next_block = s.step + gov.block_steps
             if callback_every and s.step % callback_every == 0 and callback is not None:
                 if callback(self):
                     break
+        gov.end_block(s.step, final=True)
         return self
 
     # -- checks --------------------------------------------------------------------------

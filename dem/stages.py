@@ -37,6 +37,33 @@ def _progress(total, desc, enabled):
 
 
 
+class _PourBar:
+    """The pour's progress in what decides its end: simulated time against the stage's
+    minimum, and kinetic energy per particle against the threshold (a pour ends early when it
+    settles, so a bar over the largest step count gives an ETA that means nothing)."""
+
+    def __init__(self, stage: PourStage, enabled: bool, desc: str = "pour"):
+        from tqdm.auto import tqdm
+
+        self.stage = stage
+        self.t_start = None
+        self.bar = tqdm(total=round(max(stage.min_time_s, 1e-9) * 1e3, 1), desc=desc,
+                        unit="ms simulated", disable=not enabled, leave=False,
+                        bar_format="{desc}: {n:.0f}/{total:.0f} ms simulated |{bar}| {postfix}",
+                        mininterval=1.0)
+
+    def show(self, t_s: float, ke: float):
+        if self.t_start is None:
+            self.t_start = t_s
+        self.bar.n = min(round((t_s - self.t_start) * 1e3, 1), self.bar.total)
+        self.bar.set_postfix_str(f"KE/particle {ke:.2g} J, threshold "
+                                 f"{self.stage.ke_threshold_J:.2g} J ({ke / self.stage.ke_threshold_J:.3g}x)",
+                                 refresh=True)
+
+    def close(self):
+        self.bar.close()
+
+
 def run_pour(sim: Simulation, stage: PourStage, progress: bool = False) -> dict:
     """Let the particles fall and settle; stop when KE per particle < ke_threshold_J."""
     s = sim.state
@@ -44,21 +71,21 @@ def run_pour(sim: Simulation, stage: PourStage, progress: bool = False) -> dict:
     check = max(1, int(round(2e-3 / sim.dt)))  # every 2 ms of simulated time
     sim.drag = stage.relax_damping_kgps
     info = {"settled": False}
+    bar = _PourBar(stage, progress)
 
     def cb(sm):
         ke = sm.energies()["kinetic_J"] / max(1, int(sm.state.active.sum()))
         info["ke_per_particle_J"] = ke
+        bar.show(sm.state.t, ke)
         return s.t >= stage.min_time_s and ke < stage.ke_threshold_J
 
-    bar = _progress(n_max, "pour", progress)
     t0 = time.perf_counter()
-    sim.run(n_max, cb, check, bar)
+    sim.run(n_max, cb, check)
     bar.close()
     sim.drag = 0.0
     info["settled"] = info.get("ke_per_particle_J", np.inf) < stage.ke_threshold_J
     info.update(wall_s=time.perf_counter() - t0, t_s=s.t, steps=s.step)
     return info
-
 
 
 def add_projectile(sim: Simulation, stage: ImpactStage, surface_z: float | None = None):

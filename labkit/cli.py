@@ -439,6 +439,10 @@ def _cmd_k(a) -> int:
         names = {"thickness_m": "Z", "grain_m": "d_g"}
         print("  error budget (share of var k): " + ", ".join(
             f"{names.get(n, n)} {v:.1%}" for n, v in est.budget.items()))
+        if est.components:
+            print("  by source: " + ", ".join(
+                f"{ {'fit': 'fit errors', 'beds': 'scatter between DEM beds'}.get(n, n)} {v:.1%}"
+                for n, v in est.components.items()))
         rho = est.inputs.get("corr_beta0_gamma2", 0.0)
         if abs(est.budget.get("correlations", 0.0)) > 0.5:
             print(f"  (beta0 and gamma2 are correlated, rho = {rho:+.3f}: each alone would give more "

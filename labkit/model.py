@@ -419,6 +419,7 @@ class KEstimate:
     z_tilde: float  # Z / d_g [-]
     base: str
     budget: dict = field(default_factory=dict)  # input -> share of the variance of k
+    components: dict = field(default_factory=dict)  # source of the law's covariance -> share
     partials: dict = field(default_factory=dict)  # input -> dk/dx
     inputs: dict = field(default_factory=dict)
     n_draws: int = 0
@@ -469,7 +470,9 @@ def k_from_attenuation(law: AttenuationLaw = PAPER_ATTENUATION, *,
     -------
     KEstimate
         With an error budget: each input's share (dk/dx_i sigma_i)^2 / var(k) of the linear
-        variance, and the share of the correlation terms.
+        variance, and the share of the correlation terms; for a law combined from several DEM
+        beds (``law.meta['covariance_components']``), ``components`` splits the same variance
+        into the fits' errors ('fit'), the scatter between beds ('beds') and Z, d_g.
     """
     base = base or Base.rectangle(98e-3, 148e-3)
     if method not in ("linear", "montecarlo"):
@@ -497,6 +500,18 @@ def k_from_attenuation(law: AttenuationLaw = PAPER_ATTENUATION, *,
               for n, t in zip(names, diag_terms, strict=True)}
     budget["correlations"] = float((var_lin - diag_terms.sum()) / var_lin) if var_lin > 0 else 0.0
     partials = dict(zip(names, grad.tolist(), strict=True))
+    # a law combined from several beds says where its covariance comes from (fit errors,
+    # scatter between beds): the same linear variance, split by source
+    components = {}
+    comp = law.meta.get("covariance_components") if isinstance(law.meta, dict) else None
+    if comp and var_lin > 0:
+        order = comp.get("order", ["alpha0", "gamma1", "beta0", "gamma2"])
+        idx = [order.index("beta0"), order.index("gamma2")]
+        for key in ("fit", "beds"):
+            c = np.asarray(comp[key], float)[np.ix_(idx, idx)]
+            components[key] = float(grad[:2] @ c @ grad[:2] / var_lin)
+        rest = 1.0 - components["fit"] - components["beds"]
+        components["Z and d_g"] = float(rest) if abs(rest) > 1e-12 else 0.0
     sd = np.sqrt(np.diag(cov))
     rho = float(cov[0, 1] / (sd[0] * sd[1])) if sd[0] > 0 and sd[1] > 0 else 0.0
     inputs = {"beta0": law.beta0, "gamma2": law.gamma2, "cov_beta0_gamma2": cov[:2, :2].tolist(),
@@ -504,7 +519,7 @@ def k_from_attenuation(law: AttenuationLaw = PAPER_ATTENUATION, *,
               "thickness_m": thickness_m, "thickness_err_m": thickness_err_m,
               "grain_m": grain_m, "grain_err_m": grain_err_m, "source": law.source}
     common = dict(beta=float(beta), z_tilde=float(z_tilde), base=base.describe(),
-                  budget=budget, partials=partials, inputs=inputs)
+                  budget=budget, partials=partials, inputs=inputs, components=components)
     if method == "linear":
         # the same number via correlated_values (the route lmfit's uvars take)
         cv = uncertainties.correlated_values(mean, cov, tags=list(names))

@@ -137,3 +137,87 @@ def test_dem_fit_cli_refits_the_same_law(small_run, tmp_path):
     a = json.loads(target.read_text())["parameters"]
     b = json.loads((out / "attenuation.json").read_text())["parameters"]
     assert a == b
+
+
+# ------------------------------------------------------------ validity, several beds (issue 13)
+def test_the_quick_presets_fit_says_it_is_no_law(small_run, capsys):
+    """The small preset (a 5 d cylinder, fits over 2 < z~ < 8, 1 impact a speed): its
+    attenuation.json is flagged, and dem fit says why in words."""
+    from dem.cli import main
+
+    out, report, summary = small_run
+    doc = json.loads((out / "attenuation.json").read_text())
+    assert doc["valid"] is False and doc["smoke_test"].startswith("a smoke test, not a law")
+    failed = {c["check"]: c["message"] for c in doc["validity"] if not c["ok"]}
+    assert "depth_range" in failed and "lies above z~ = 10" in failed["depth_range"]
+    assert "impacts" in failed and "1 impact(s) at 40 m/s" in failed["impacts"]
+    assert main(["fit", str(out), "--out", str(out / "again.json")]) == 0
+    err = capsys.readouterr().err
+    assert "dem: warning: the fit range 2 < z~ < 8" in err
+    html = (report / "index.html").read_text()
+    assert "a smoke test, not a law" in html and "FAILED" in html
+
+
+def test_the_wall_check_names_the_bed_radius_needed(rng):
+    from dem.fit import validity_checks
+
+    imp = synthetic_impacts(rng)
+    for i in imp:
+        i.update(impact_xy_m=np.array([0.005, 0.0]), surface_z_m=0.22)
+    fit = fit_attenuation(imp, D, D, 40.0, (10, 20), 17)
+    scene = {"particles": {"diameter_m": D},
+             "walls": [{"type": "plane", "point_m": [0, 0, 0], "normal": [0, 0, 1]},
+                       {"type": "cylinder", "radius_m": 0.08}]}
+    wall = {c["check"]: c for c in validity_checks(fit, imp, scene)}["wall"]
+    assert not wall["ok"] and wall["amplitude_at_wall"] > 0.5
+    # beta(19) = 0.33 * 19^-1.36 = 0.006: the Gaussian falls to 20 % at 16.4 d (+ 0.5 d offset)
+    need = math.sqrt(math.log(5) / fit.law.beta(19.0)) + 0.5
+    assert f"use a bed of radius >= {need:.0f} d" in wall["message"], wall["message"]
+    scene["walls"][1]["radius_m"] = 0.25
+    assert {c["check"]: c for c in validity_checks(fit, imp, scene)}["wall"]["ok"]
+
+
+def test_combining_beds_keeps_the_scatter_between_them():
+    from dem.fit import combine_beds
+    from labkit.attenuation import AttenuationLaw
+    from labkit.model import k_from_attenuation
+
+    fit_cov = np.diag([50.0, 0.1, 0.02, 0.04]) ** 2
+    sd = np.sqrt(np.diag(fit_cov))
+    # four beds whose beta0 and gamma2 scatter 3x more than their fit errors say (orthogonal
+    # patterns), alpha0 and gamma1 not at all
+    offs = np.array([[0, 0, 1, 1], [0, 0, -1, 1], [0, 0, 1, -1], [0, 0, -1, -1]], float)
+    laws = [AttenuationLaw(*(np.array([250, 1.9, 0.32, 1.40]) + 3 * sd * o), cov=fit_cov)
+            for o in offs]
+    c = combine_beds(laws)
+    np.testing.assert_allclose(c.values, [250, 1.9, 0.32, 1.40])
+    s = np.cov(np.array([law.values for law in laws]), rowvar=False, ddof=1)
+    # where the beds scatter, the mean's variance is S/N; where they do not, the fits' alone
+    np.testing.assert_allclose(np.diag(c.cov)[2:], np.diag(s)[2:] / 4, rtol=1e-10)
+    np.testing.assert_allclose(np.diag(c.cov)[:2], np.diag(fit_cov)[:2] / 4, rtol=1e-10)
+    k = k_from_attenuation(c)
+    assert k.components["beds"] > 0.8 and k.components["fit"] == pytest.approx(
+        1 - k.components["beds"], abs=1e-12)
+    # beds that agree: the fit errors alone
+    same = combine_beds([AttenuationLaw(250, 1.9, 0.32, 1.40, cov=fit_cov)] * 3)
+    np.testing.assert_allclose(same.cov, fit_cov / 3)
+    assert k_from_attenuation(same).components["beds"] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_two_beds_end_to_end(small_preset, tmp_path):
+    out = tmp_path / "two"
+    s = reproduce(small_preset, out, n_workers=2, progress=False, report_dir=tmp_path / "rep",
+                  beds=2)
+    assert s["beds"] == 2 and s["bed_preparation"]["done"] == 2 and s["ensemble"]["done"] == 4
+    a, b = (np.load(out / f"bed_0{k}" / "bed.npz") for k in (0, 1))
+    assert not np.array_equal(a["x"], b["x"])  # independent beds
+    doc = json.loads((out / "attenuation.json").read_text())
+    assert doc["n_beds"] == 2 and len(doc["per_bed"]) == 2
+    assert set(doc["covariance_components"]) == {"order", "fit", "beds"}
+    assert "scatter between beds" in s["k_lab"]
+    html = (tmp_path / "rep" / "index.html").read_text()
+    assert "2 beds" in html and "combined" in html
+    # a rerun does nothing again
+    s2 = reproduce(small_preset, out, n_workers=2, progress=False, report_dir=tmp_path / "rep",
+                   beds=2)
+    assert s2["bed_preparation"]["done"] == 0 and s2["ensemble"]["done"] == 0
