@@ -371,6 +371,44 @@ def beds_section(runs) -> dict:
     return out
 
 
+def pour_section(beds, labels) -> dict:
+    """Bed preparation: packing-fraction profiles of beds poured with different settings (the
+    same seed), within 18 d of the axis, in slabs of d/4, with each bed's surface and times."""
+    from dem.geometry import bed_surface, packing_profile
+
+    rows = []
+    for path, label in zip(beds, labels, strict=True):
+        path = Path(path)
+        with np.load(path) as z:
+            x, r, kind = z["x"], z["r"], z["kind"]
+        b = kind == 0
+        d = 2 * float(np.mean(r[b]))
+        mid, phi, _, _ = packing_profile(x[b], r[b], radius=18 * d)
+        surf = bed_surface(x[b], r[b], radius=16 * d)
+        info = json.loads((path.parent / "bed.json").read_text()) \
+            if (path.parent / "bed.json").exists() else {}
+        bulk = float(np.median(phi[(mid > 5 * d) & (mid < 15 * d)]))
+        rows.append({"bed": str(path), "label": label, "z_d": (mid / d).tolist(), "phi": phi.tolist(),
+                     "surface_d": surf / d, "bulk_phi": bulk,
+                     "pour_wall_s": info.get("pour", {}).get("wall_s"),
+                     "pour_steps": info.get("pour", {}).get("steps"),
+                     "bed_wall_s": info.get("wall_s")})
+    out = {"rows": rows}
+    if len(rows) >= 2:
+        a, b = rows[0], rows[1]
+        n = min(len(a["phi"]), len(b["phi"]))
+        za = np.array(a["z_d"][:n])
+        keep = (za > 1.0) & (za < min(a["surface_d"], b["surface_d"]) - 1.0)
+        # compared in slabs of one diameter (4 of the d/4 slabs)
+        pa = np.array(a["phi"][:n])[keep]
+        pb = np.array(b["phi"][:n])[keep]
+        m = (len(pa) // 4) * 4
+        diff = (pa[:m].reshape(-1, 4).mean(1) - pb[:m].reshape(-1, 4).mean(1))
+        out["max_abs_diff_per_d"] = float(np.max(np.abs(diff)))
+        out["surface_diff_d"] = float(a["surface_d"] - b["surface_d"])
+    return out
+
+
 def _finish_loglog(fig, ax, path: Path, xlabel: str, ylabel: str, legend_fontsize=None,
                    title: str | None = None, title_fontsize: float = 9) -> Path:
     """Log-log axes, labels, legend and grid; save at 130 dpi and close."""
@@ -478,6 +516,24 @@ def _plots(res, out: Path):
         figs["stiffness"] = _dem_setting_plot(
             res["stiffness"], "overlap", "(stiffest)", lambda v: f"{v:.1%}", out,
             "dem_stiffness.png", "Stiffness (largest overlap / d): error bars 1 sigma")
+    if res.get("pour"):
+        fig, ax = plt.subplots(figsize=(5.5, 4))
+        for r, st in zip(res["pour"]["rows"], ("k-", "r--"), strict=False):
+            ax.plot(r["phi"], r["z_d"], st, lw=1, label=f"{r['label']}: surface {r['surface_d']:.2f} d")
+        ax.set_xlabel("packing fraction (within 18 d of the axis, slabs of d/4)")
+        ax.set_ylabel("height above the floor [d]")
+        ax.set_xlim(0, 0.8)
+        ax.legend(fontsize=7, loc="lower left")
+        ax.grid(alpha=0.3)
+        ax.set_title("the paper bed poured two ways (one seed)", fontsize=9)
+        fig.tight_layout()
+        p = out / "dem_pour.png"
+        fig.savefig(p, dpi=120)
+        plt.close(fig)
+        figs["pour"] = p
+    cross = out.parent / "benchmarks" / "cross_code.png"
+    if res.get("cross_code") and cross.exists():
+        figs["cross"] = cross
     return figs
 
 
@@ -521,6 +577,32 @@ def _reading(res) -> dict:
     raw5 = next(r for r in p if r["sampling_rate_hz"] == 5e3 and not r["refine"]
                 and r["lowpass_hz"] is None)
     out = {}
+    if res.get("pour") and "max_abs_diff_per_d" in res["pour"]:
+        po = res["pour"]
+        a, b = po["rows"][0], po["rows"][1]
+        out["pour"] = (f"The paper bed poured at dt = t_c/10 takes {b['pour_wall_s']:.0f} s against "
+                       f"{a['pour_wall_s']:.0f} s at t_c/33 ({b['bed_wall_s']:.0f} s against "
+                       f"{a['bed_wall_s']:.0f} s with the relaxation and the free run), with the "
+                       f"same packing profile: within {po['max_abs_diff_per_d']:.3f} in every "
+                       f"diameter-thick slab between the floor and the surface, bulk "
+                       f"{b['bulk_phi']:.4f} against {a['bulk_phi']:.4f}, surfaces "
+                       f"{abs(po['surface_diff_d']):.2f} d apart.")
+    if res.get("cross_code"):
+        cc = res["cross_code"]
+        worst_a = max(abs(r["alpha_diff_over_sd"]) for r in cc["depths"])
+        worst_b = max(abs(r["beta_diff_over_sd"]) for r in cc["depths"])
+        ratios = [r["same_impact_alpha_ratio_mean"] for r in cc["depths"]]
+        fc = cc["fit_comparison"]
+        out["cross_code"] = (
+            f"{cc['n_impacts']} impacts of the paper preset at {cc['speed_mps']:g} m/s on our bed "
+            f"({cc['bed']}), each rerun in LAMMPS ({cc.get('lammps', '?')}) from the same "
+            "checkpoint, projectile start, law, walls and dt, with our bins: per fitted depth the "
+            f"two codes' means differ by at most {worst_a:.2f} (axis alpha~) and {worst_b:.2f} "
+            "(beta) impact-to-impact standard deviations; impact for impact, ours / LAMMPS on the "
+            f"axis is {min(ratios):.3f}-{max(ratios):.3f}. Fitted from the same impacts: "
+            + "; ".join(f"{p} {v['diff_over_err']:+.2f} combined errors" for p, v in fc.items())
+            + (". Targets met." if cc["target_depths_met"] and cc["target_fits_met"] else
+               ". Targets NOT all met."))
     if res.get("beds") and res["beds"].get("sigmas"):
         b = res["beds"]
         n = len(b["rows"])
@@ -608,6 +690,9 @@ def main(argv=None):
                     help="a finished `dem reproduce --preset paper` run: overlaps 0.5 %%..5 %% of d")
     ap.add_argument("--dem-bed-runs", type=Path, nargs="+", default=None,
                     help="finished runs of one preset on different beds: bed-to-bed scatter")
+    ap.add_argument("--dem-pour-beds", type=Path, nargs=2, default=None,
+                    metavar=("REFERENCE_BED", "FAST_BED"),
+                    help="two bed.npz of one seed poured at dt = t_c/33 and t_c/10: profiles")
     ap.add_argument("--n-impacts", type=int, default=6,
                     help="impacts per setting in the size and stiffness sections")
     a = ap.parse_args(argv)
@@ -625,7 +710,13 @@ def main(argv=None):
         res["stiffness"] = stiffness_section(a.dem_stiffness_run, n_imp=a.n_impacts)
     if a.dem_bed_runs:
         res["beds"] = beds_section(a.dem_bed_runs)
-    kept = [k for k in ("impacts", "dt", "size", "stiffness", "beds") if k not in res
+    cc = ROOT / "reports" / "benchmarks" / "cross_code.json"
+    if cc.exists():  # benchmarks/cross_code.py's latest figures
+        res["cross_code"] = json.loads(cc.read_text())
+    if a.dem_pour_beds:
+        res["pour"] = pour_section(a.dem_pour_beds, ["pour dt = t_c/33 (before)",
+                                                     "pour dt = t_c/10 (the presets now)"])
+    kept = [k for k in ("impacts", "dt", "size", "stiffness", "beds", "pour") if k not in res
             and old.get(k)]
     for k in kept:  # long DEM sections from the previous run of this script
         res[k] = old[k]
@@ -657,6 +748,40 @@ def main(argv=None):
                      "<table border=1 cellpadding=3><tr><th>run</th><th>impacts</th>"
                      + "".join(f"<th>{q}</th>" for q in QUANTITIES)
                      + f"<th>reproduce wall [s]</th></tr>{body}</table>")
+    if res.get("pour"):
+        po = res["pour"]
+        rows = po["rows"]
+        body = "".join(f"<tr><td>{r['label']}</td><td>{r['pour_steps']}</td>"
+                       f"<td>{r['pour_wall_s']:.0f}</td><td>{r['bed_wall_s']:.0f}</td>"
+                       f"<td>{r['surface_d']:.2f}</td><td>{r['bulk_phi']:.4f}</td></tr>"
+                       for r in rows)
+        imp_html += ("<h2>DEM: bed preparation</h2>"
+                     + (f"<img src='data:image/png;base64,{img['pour']}'>" if "pour" in img else "")
+                     + "<p>" + res["reading"].get("pour", "") + "</p>"
+                     "<table border=1 cellpadding=3><tr><th>pour</th><th>steps</th><th>pour [s]"
+                     "</th><th>pour + relaxation + free run [s]</th><th>surface [d]</th>"
+                     f"<th>bulk packing fraction</th></tr>{body}</table>")
+    if "cross" in img:
+        cc = res["cross_code"]
+        rows_cc = "".join(
+            f"<tr><td>{r['z_tilde']:g}</td><td>{r['alpha_ours']:.4g}</td><td>{r['alpha_lammps']:.4g}"
+            f"</td><td>{r['alpha_sd_impacts']:.3g}</td><td>{r['alpha_diff_over_sd']:+.2f}</td>"
+            f"<td>{r['beta_ours']:.4g}</td><td>{r['beta_lammps']:.4g}</td>"
+            f"<td>{r['beta_sd_impacts']:.3g}</td><td>{r['beta_diff_over_sd']:+.2f}</td>"
+            f"<td>{r['same_impact_alpha_ratio_mean']:.3f}</td></tr>" for r in cc["depths"])
+        fits_cc = "".join(
+            f"<tr><td>{p}</td><td>{cc['fits']['ours'][p]['value']:.4g} &plusmn; "
+            f"{cc['fits']['ours'][p]['stderr']:.2g}</td><td>{cc['fits']['lammps'][p]['value']:.4g}"
+            f" &plusmn; {cc['fits']['lammps'][p]['stderr']:.2g}</td>"
+            f"<td>{v['diff_over_err']:+.2f}</td></tr>" for p, v in cc["fit_comparison"].items())
+        imp_html += (f"<h2>DEM: the same bed in LAMMPS</h2><img src='data:image/png;base64,"
+                     f"{img['cross']}'><p>{res['reading'].get('cross_code', '')}</p>"
+                     "<table border=1 cellpadding=3><tr><th>z~</th><th>alpha~ ours</th>"
+                     "<th>LAMMPS</th><th>sd impacts</th><th>diff / sd</th><th>beta ours</th>"
+                     "<th>LAMMPS</th><th>sd impacts</th><th>diff / sd</th>"
+                     f"<th>same impact: ours / LAMMPS</th></tr>{rows_cc}</table>"
+                     "<table border=1 cellpadding=3><tr><th>fit</th><th>ours</th><th>LAMMPS</th>"
+                     f"<th>diff / combined error</th></tr>{fits_cc}</table>")
     if "impacts" in img:
         im = res["impacts"]
         imp_html += (f"<h2>DEM: number of impacts</h2><img src='data:image/png;base64,{img['impacts']}'>"

@@ -208,9 +208,9 @@ def fit_attenuation(impacts: list[dict], diameter_m: float, projectile_diameter_
 
 # ---------------------------------------------------------------------------- validity
 #: The fitted Gaussian at the deepest fitted depth may keep at most this fraction of its axis
-#: value at the wall. The paper's bed (R = 20 d, impacts within 1 d of the axis) keeps ~15 % at
-#: z~ = 19 (beta = 0.0052); with that beta the beds of 8, 12, 16 d
-#: (k 4-10x too large, reports/accuracy_cost, bed size) keep 78, 53, 31 %.
+#: value at the wall. The paper preset's four beds (R = 20 d, impacts within 1 d of the axis)
+#: keep 12-15 % at z~ = 19; with beta = 0.0052 there, the beds of 8, 12, 16 d (k 4-10x too
+#: large, reports/accuracy_cost, bed size) keep 78, 53, 31 %.
 WALL_AMPLITUDE_MAX = 0.20
 #: The paper's law holds below z~ = 10 only approximately (its fits use 10 < z~ < 20).
 LAW_Z_MIN = 10.0

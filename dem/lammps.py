@@ -97,13 +97,74 @@ def _wall_geometry(scene) -> list[str]:
     return geo
 
 
+def probe_commands(axis_xy, surface_z: float, r_width: float, z_width: float, nr: int, nz: int,
+                   every: int, gz: float, out_file: str = "az.txt") -> list[str]:
+    """LAMMPS commands for our ``binned_peak`` probe (dem.stages.run_with_probes): the mean
+    vertical contact acceleration (gravity excluded) per (r, z) bin, every ``every`` steps,
+    written by ``fix ave/chunk`` to ``out_file``.
+
+    The bins are ours exactly (kernels.probes._binned_mean_az): kr = floor(r / r_width),
+    kz = floor((surface_z - z) / z_width) with surface_z - z >= 0, chunk id kz nr + kr + 1 (0:
+    no bin). LAMMPS' f_z at the end of a step holds the contact and wall forces and the
+    gravity of ``fix gravity``: the contact acceleration is f_z / m - g_z."""
+    ax, ay = axis_xy
+    return [
+        f"variable pr_r atom sqrt((x-({ax:.12g}))^2+(y-({ay:.12g}))^2)",
+        f"variable pr_dz atom {surface_z:.12g}-z",
+        f"variable pr_kr atom floor(v_pr_r/{r_width:.12g})",
+        f"variable pr_kz atom floor(v_pr_dz/{z_width:.12g})",
+        f"variable pr_id atom (v_pr_dz>=0)*(v_pr_kz<{nz})*(v_pr_kr<{nr})*(v_pr_kz*{nr}+v_pr_kr+1)",
+        "compute pr_bins all chunk/atom v_pr_id nchunk every ids every compress no discard yes",
+        f"variable pr_az atom fz/mass-({gz:.12g})",
+        f"fix pr_ave all ave/chunk {every} 1 {every} pr_bins v_pr_az norm sample ave one "
+        f"file {out_file}",
+    ]
+
+
+def read_probe(path, nr: int, nz: int) -> dict:
+    """The output of :func:`probe_commands`: per sample, the mean acceleration and count per
+    bin; returns {'steps', 'mean' (S, nr, nz), 'count' (S, nr, nz), 'max_down', 'max_up'
+    (nr, nz)} with the running extremes of the mean as our probe keeps them (NaN-free bins
+    only)."""
+    steps, means, counts = [], [], []
+    lines = Path(path).read_text().splitlines()
+    k = 0
+    while k < len(lines):
+        ln = lines[k].strip()
+        k += 1
+        if not ln or ln.startswith("#"):
+            continue
+        ts, nch, _ = ln.split()[:3]
+        nch = int(nch)
+        mean = np.full(nr * nz, np.nan)
+        cnt = np.zeros(nr * nz)
+        for row in lines[k:k + nch]:
+            cid, n, val = row.split()[:3]
+            cid, n = int(cid), float(n)
+            if 1 <= cid <= nr * nz and n > 0:
+                mean[cid - 1] = float(val)
+                cnt[cid - 1] = n
+        k += nch
+        steps.append(int(ts))
+        # chunk id kz nr + kr + 1 -> [kr, kz]
+        means.append(mean.reshape(nz, nr).T)
+        counts.append(cnt.reshape(nz, nr).T)
+    m = np.array(means)
+    with np.errstate(invalid="ignore"):
+        max_down = np.where(np.isfinite(m), -m, -np.inf).max(0)
+        max_up = np.where(np.isfinite(m), m, -np.inf).max(0)
+    return {"steps": np.array(steps), "mean": m, "count": np.array(counts),
+            "max_down": max_down, "max_up": max_up}
+
+
 def write_lammps(scene, x, v, r, m, out_dir, dt: float, skin: float, warmup: int,
-                 steps: int, after: tuple[str, ...] = ()) -> Path:
+                 steps: int, after: tuple[str, ...] = (), before: tuple[str, ...] = ()) -> Path:
     """Write ``bed.data`` and ``in.bench`` into out_dir; returns the input's path.
 
     x, v: (N, 3) [m], [m/s]; r, m: (N,) [m], [kg] (active particles only); dt [s]; skin [m].
     The input runs ``warmup`` steps, then ``steps`` timed ones (its second "Loop time"), then
-    the LAMMPS commands ``after`` (e.g. prints of final velocities, for tests)."""
+    the LAMMPS commands ``after`` (e.g. prints of final velocities, for tests); ``before``: the
+    commands set up before the runs (a probe: :func:`probe_commands`)."""
     if scene.cohesion is not None:
         raise NotImplementedError("cohesion: LAMMPS' GRANULAR package has no capillary bridge")
     out = Path(out_dir)
@@ -142,7 +203,7 @@ def write_lammps(scene, x, v, r, m, out_dir, dt: float, skin: float, warmup: int
     for k, geo in enumerate(_wall_geometry(scene)):
         script.append(f"fix wall{k} all wall/gran {' '.join(wall)} {geo}")
     script += [f"timestep {dt:.10g}", "thermo_modify lost ignore", f"thermo {max(steps, 1)}",
-               f"run {warmup}", f"run {steps}", *after]
+               *before, f"run {warmup}", f"run {steps}", *after]
     atomic_write_text(out / "in.bench", "\n".join(script) + "\n")
     return out / "in.bench"
 
@@ -162,7 +223,7 @@ def find_lmp() -> str | None:
     return str(here) if here.exists() else shutil.which("lmp")
 
 
-def run_lammps(in_path, ranks: int = 1, timeout: float = 1800.0) -> dict:
+def run_lammps(in_path, ranks: int = 1, timeout: float = 1800.0, min_runs: int = 2) -> dict:
     """Run an input written by :func:`write_lammps` on ``ranks`` MPI ranks (one OpenMP thread
     each); returns the timed run's loop time, steps and atoms, and particle-steps per second.
     Raises RuntimeError with the log's tail if LAMMPS fails."""
@@ -182,7 +243,7 @@ def run_lammps(in_path, ranks: int = 1, timeout: float = 1800.0) -> dict:
     log = (in_path.parent / "log.lammps")
     text = log.read_text() if log.exists() else ""
     loops = parse_loop_times(text)
-    if p.returncode != 0 or len(loops) < 2:
+    if p.returncode != 0 or len(loops) < min_runs:
         tail = "\n".join((text or p.stdout + p.stderr).splitlines()[-15:])
         raise RuntimeError(f"LAMMPS failed on {in_path} (exit {p.returncode}):\n{tail}")
     timed = loops[-1]
@@ -194,3 +255,45 @@ def run_lammps(in_path, ranks: int = 1, timeout: float = 1800.0) -> dict:
 def _version(log: str) -> str:
     m = re.search(r"LAMMPS \(([^)]*)\)", log)
     return m.group(1) if m else "unknown"
+
+
+def impact_in_lammps(bed_path, impact_npz, out_dir, ranks: int = 2,
+                     timeout: float = 3600.0) -> dict:
+    """One of our impacts, rerun in LAMMPS from the same bed: the bed's checkpoint (positions,
+    velocities), the projectile where and how fast ours started (``projectile_start_m``,
+    ``speed_mps`` of the impact file), the scene's law, walls, gravity and time step, for the
+    same duration, with our binned probe (:func:`probe_commands`, the impact's own bins).
+
+    Returns {'max_down' (nr, nz) [m/s2], 'max_up', 'probe' (read_probe), the run's timing}."""
+    import json
+
+    from .scene import parse_scene
+
+    with np.load(bed_path, allow_pickle=False) as z:
+        text = str(z["scene_toml"])
+        x, v, r, m = (np.asarray(z[k], float) for k in ("x", "v", "r", "m"))
+        active = np.asarray(z["active"], bool)
+    scene = parse_scene(json.loads(text), text)
+    with np.load(impact_npz, allow_pickle=False) as imp:
+        p0 = np.asarray(imp["projectile_start_m"], float)
+        speed = float(imp["speed_mps"])
+        dt = float(imp["dt_s"])
+        steps = int(imp["steps"])
+        nr, nz = imp["max_down"].shape
+        axis = np.asarray(imp["axis_xy_m"], float)
+        zs = float(imp["surface_z_m"])
+        rw, zw = float(imp["r_width_m"]), float(imp["z_width_m"])
+    d = scene.particles.diameter_m
+    x = np.vstack([x[active], p0[None]])
+    v = np.vstack([v[active], [[0.0, 0.0, -speed]]])
+    r = np.append(r[active], 0.5 * d)
+    m = np.append(m[active], scene.particles.mean_mass_kg)
+    bp = scene.probes.get("binned_peak")
+    every = bp.every if bp is not None else 5
+    gz = float(scene.gravity_mps2[2])
+    probe = probe_commands(axis, zs, rw, zw, nr, nz, every, gz)
+    skin = 0.2 * d  # the engine's default Verlet skin
+    inp = write_lammps(scene, x, v, r, m, out_dir, dt, skin, 0, steps, before=tuple(probe))
+    run = run_lammps(inp, ranks=ranks, timeout=timeout)
+    res = read_probe(Path(out_dir) / "az.txt", nr, nz)
+    return {"max_down": res["max_down"], "max_up": res["max_up"], "probe": res, **run}

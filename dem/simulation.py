@@ -28,7 +28,7 @@ from .contact import (
     hooke_contact_time,
 )
 from .scene import Scene
-from .state import State
+from .state import FIXED, State
 from .threads import ThreadGovernor
 
 __all__ = ["Simulation", "DemInstability", "WallBreach", "contact_time", "time_step"]
@@ -218,6 +218,7 @@ class Simulation:
         s = self.state
         act = s.active
         if not act.any():
+            self._update_move()
             self.start = np.zeros(s.n + 1, np.int64)
             self.nbr = np.zeros(0, np.int64)
             self.wall_cand = np.zeros(0, np.int64)
@@ -287,6 +288,16 @@ class Simulation:
             self.cand_chunk = np.searchsorted(self.wall_cand, self.chunk)
         self.x_ref[:] = pos
         self.n_rebuilds += 1
+        self._update_move()
+
+    def _update_move(self):
+        """The particles that are integrated: the active ones, less the fixed (kind FIXED:
+        glued beads of a rough wall, which take part in contacts but never move). Without
+        fixed particles it is ``state.active`` itself, so a scene without them runs exactly as
+        before."""
+        s = self.state
+        self.has_fixed = bool(np.any(s.kind == FIXED))
+        self.move = (s.active & (s.kind != FIXED)) if self.has_fixed else s.active
 
     def _set_half(self, chunk, pos):
         s = self.state
@@ -375,7 +386,7 @@ class Simulation:
                             self.reff, self.law, self.kn, self.ce, self.estar, self.de,
                             self.chunk, self._half_groups(), self.hcap, self.f, self.maxov,
                             finish, self.wall_cand, self.cand_chunk, self.planes, self.radii,
-                            self.inv_m, self.g, self.drag, half_dt, s.active)
+                            self.inv_m, self.g, self.drag, half_dt, self.move)
 
     def compute_forces(self):
         s = self.state
@@ -440,17 +451,17 @@ class Simulation:
         next_block = s.step + gov.block_steps
         for k in range(n_steps):
             if self.friction:
-                K._kick_rot(s.w, self.tq, self.inv_I, half, s.active)
-            if K._kick_drift(s.x, s.v, self.f, self.inv_m, self.g, self.drag, half, dt, s.active,
+                K._kick_rot(s.w, self.tq, self.inv_I, half, self.move)
+            if K._kick_drift(s.x, s.v, self.f, self.inv_m, self.g, self.drag, half, dt, self.move,
                              self.x_ref, self.disp2) > half_skin2:
                 self.rebuild()
             if self.fused:
                 self._pair_half(True, half)
             else:
                 self.compute_forces()
-                K._kick(s.v, self.f, self.inv_m, self.g, self.drag, half, s.active)
+                K._kick(s.v, self.f, self.inv_m, self.g, self.drag, half, self.move)
             if self.friction:
-                K._kick_rot(s.w, self.tq, self.inv_I, half, s.active)
+                K._kick_rot(s.w, self.tq, self.inv_I, half, self.move)
             s.step += 1
             s.t += dt
             if s.step % self.check_every == 0:

@@ -7,21 +7,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["State", "BED", "PROJECTILE"]
+__all__ = ["State", "BED", "PROJECTILE", "FIXED"]
 
 
 BED = 0
-
-
-
 PROJECTILE = 1
-
+#: A fixed particle: a glued bead of a rough wall or base. It takes part in every contact
+#: (normal, friction, bridges) but is never integrated: it keeps its position and zero velocity.
+FIXED = 2
 
 
 @dataclass
 class State:
     """Particle state. Shapes: x, v, w (N, 3) [m, m/s, rad/s]; r, m (N,) [m, kg]; ids (N,)
-    int64; kind (N,) int8 (0 bed, 1 projectile); active (N,) bool."""
+    int64; kind (N,) int8 (0 bed, 1 projectile, 2 fixed); active (N,) bool."""
 
     x: np.ndarray
     v: np.ndarray

@@ -4,6 +4,7 @@ installed, LAMMPS itself on a head-on collision against the analytic restitution
 import json
 import math
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -102,3 +103,46 @@ def test_lammps_head_on_collision_has_our_restitution(tmp_path):
     ours = sim.state.v[np.argsort(sim.state.ids), 0]
     assert vb - va == pytest.approx(2 * 0.9, rel=1e-2)
     np.testing.assert_allclose([va, vb], ours, rtol=1e-6)
+
+
+def test_probe_file_is_read_into_our_bins(tmp_path):
+    """fix ave/chunk's format (two samples, chunks kz nr + kr + 1) into our (r, z) bins."""
+    text = ("# Chunk-averaged data for fix pr_ave and group all\n# Timestep Number-of-chunks "
+            "Total-count\n# Chunk Ncount v_pr_az\n5 6 10\n1 2 -10.0\n2 1 -3.0\n3 0 0\n"
+            "4 3 5.0\n5 0 0\n6 4 -1.0\n10 4 9\n1 2 -20.0\n2 2 4.0\n3 1 -2.0\n4 4 1.0\n")
+    p = tmp_path / "az.txt"
+    p.write_text(text)
+    res = lammps.read_probe(p, nr=2, nz=3)
+    assert res["mean"].shape == (2, 2, 3) and list(res["steps"]) == [5, 10]
+    # chunk 1 = (kr 0, kz 0), 2 = (1, 0), 3 = (0, 1), 4 = (1, 1), 6 = (1, 2)
+    assert res["max_down"][0, 0] == 20.0 and res["max_down"][1, 0] == 3.0
+    assert res["max_down"][0, 1] == 2.0 and res["max_up"][1, 1] == 5.0
+    assert res["max_down"][1, 2] == 1.0 and res["max_down"][0, 2] == -np.inf  # never occupied
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(lammps.find_lmp() is None, reason="LAMMPS (the bench extra) not installed")
+def test_the_same_impact_in_lammps_gives_our_binned_peaks(tmp_path):
+    """A small bed (700 spheres, cylinder of 5 d), one impact at 40 m/s, rerun in LAMMPS from
+    the same checkpoint: the downward peaks on the axis agree to 10 % bin by bin (on the 2,000-
+    sphere quick bed they agreed to 1-4 %; the codes' rounding diverges the trajectories)."""
+    from dem.reproduce import reproduce
+
+    text = (Path(__file__).resolve().parents[1] / "dem" / "presets" / "quick.toml").read_text()
+    text = (text.replace("count = 2000", "count = 700").replace("radius_m = 0.08", "radius_m = 0.05")
+            .replace("impacts_per_speed = 2", "impacts_per_speed = 1")
+            .replace("speeds_mps = [40.0, 25.0]", "speeds_mps = [40.0]")
+            .replace("duration_s = 1.5e-3", "duration_s = 0.6e-3")
+            .replace("r_bins = 8", "r_bins = 5").replace("fit_r_max = 6.0", "fit_r_max = 4.0"))
+    preset = tmp_path / "small.toml"
+    preset.write_text(text)
+    run = tmp_path / "run"
+    try:
+        reproduce(preset, run, n_workers=1, progress=False, report_dir=tmp_path / "rep")
+    except ValueError:  # one impact cannot be fitted; the impact file is what matters here
+        pass
+    imp = run / "impact_v40_00.npz"
+    res = lammps.impact_in_lammps(run / "bed.npz", imp, tmp_path / "lmp", ranks=1)
+    ours = np.load(imp)["max_down"]
+    assert res["max_down"].shape == ours.shape
+    np.testing.assert_allclose(res["max_down"][0, :4], ours[0, :4], rtol=0.10)
