@@ -13,13 +13,13 @@ One concern a module, after jax-md's space / partition / energy / simulate:
 """
 
 from .checkpoint import load_checkpoint, save_checkpoint
-from .geometry import bed_surface, pour_positions
+from .geometry import bed_surface, pour_positions, rough_base_positions
 from .scene import ImpactStage, PourStage
 from .simulation import DemInstability, Simulation, WallBreach, contact_time, time_step
 from .stages import Probes, add_projectile, run_impact, run_pour, run_stage, run_with_probes
 from .state import BED, FIXED, PROJECTILE, State
 
 __all__ = ["State", "Simulation", "DemInstability", "WallBreach", "contact_time", "time_step",
-           "bed_surface", "pour_positions", "run_stage", "add_projectile", "run_with_probes",
+           "bed_surface", "pour_positions", "rough_base_positions", "run_stage", "add_projectile", "run_with_probes",
            "run_impact", "run_pour", "save_checkpoint", "load_checkpoint", "Probes",
            "ImpactStage", "PourStage", "BED", "PROJECTILE", "FIXED"]

@@ -8,7 +8,7 @@ import numpy as np
 
 from .scene import Scene
 
-__all__ = ["pour_positions", "bed_surface", "packing_profile"]
+__all__ = ["pour_positions", "bed_surface", "packing_profile", "rough_base_positions"]
 
 
 def _container(scene: Scene):
@@ -28,9 +28,42 @@ def _container(scene: Scene):
 
 
 
-def pour_positions(scene: Scene, spacing: float, rng: np.random.Generator):
-    """Positions and radii on a jittered cubic lattice above the floor, inside the walls: no
-    two spheres overlap, O(N). Returns (x (N, 3), r (N,))."""
+def rough_base_positions(scene: Scene):
+    """The glued beads of ``scene.rough_base``: a jittered square lattice resting on the floor
+    of the box (or inside the cylinder), away from the side walls. Returns (x (M, 3), r (M,))."""
+    rb = scene.rough_base
+    floor, kind, size = _container(scene)
+    if floor is None or kind is None:
+        raise ValueError("rough_base: the scene needs a floor and a box or cylinder wall")
+    rng = np.random.default_rng(rb.seed)
+    d = rb.diameter_m
+    a = rb.spacing * d
+    if kind == "box":
+        lo, hi = size
+        gx = np.arange(lo[0] + 0.5 * a, hi[0] - 0.5 * a + 1e-12, a)
+        gy = np.arange(lo[1] + 0.5 * a, hi[1] - 0.5 * a + 1e-12, a)
+        mx, my = np.meshgrid(gx, gy, indexing="ij")
+        xy = np.column_stack([mx.ravel(), my.ravel()])
+    else:
+        k = int((size - 0.5 * a) // a)
+        g = np.arange(-k, k + 1) * a
+        mx, my = np.meshgrid(g, g, indexing="ij")
+        keep = mx**2 + my**2 <= (size - 0.5 * a) ** 2
+        xy = np.column_stack([mx[keep], my[keep]])
+    # jitter in the plane, at most what keeps neighbouring beads apart (their own contacts
+    # would count in the overlap check although they never move)
+    j = min(rb.jitter * d, 0.5 * (a - d) * 0.999)
+    xy = xy + rng.uniform(-j, j, xy.shape)
+    if kind == "box":
+        xy = np.clip(xy, np.asarray(lo[:2]) + 0.5 * d, np.asarray(hi[:2]) - 0.5 * d)
+    x = np.column_stack([xy, np.full(len(xy), floor + 0.5 * d)])
+    return x, np.full(len(x), 0.5 * d)
+
+
+def pour_positions(scene: Scene, spacing: float, rng: np.random.Generator, floor_offset=0.0):
+    """Positions and radii on a jittered cubic lattice above the floor (raised by
+    ``floor_offset`` [m], e.g. a rough base's height), inside the walls: no two spheres
+    overlap, O(N). Returns (x (N, 3), r (N,))."""
     p = scene.particles
     n = p.count
     d_max = p.diameter_m * (1 + p.dispersion)
@@ -56,7 +89,7 @@ def pour_positions(scene: Scene, spacing: float, rng: np.random.Generator):
     if len(layer) == 0:
         raise ValueError("pour: the container is narrower than one lattice cell")
     n_layers = -(-n // len(layer))
-    z = floor + 0.5 * a + np.arange(n_layers) * a
+    z = floor + floor_offset + 0.5 * a + np.arange(n_layers) * a
     xy = np.tile(layer, (n_layers, 1))[:n]
     zz = np.repeat(z, len(layer))[:n]
     x = np.column_stack([xy, zz])

@@ -24,11 +24,13 @@ import numpy as np
 
 from . import __version__
 from .engine import (
+    FIXED,
     Simulation,
     State,
     contact_time,
     load_checkpoint,
     pour_positions,
+    rough_base_positions,
     run_stage,
     save_checkpoint,
     time_step,
@@ -40,11 +42,20 @@ __all__ = ["run_scene", "check_scene", "initial_state", "probe_arrays"]
 
 
 def initial_state(scene: Scene, spacing: float = 1.1) -> State:
-    """Bed particles on the pour lattice (seeded by particles.seed)."""
+    """Bed particles on the pour lattice (seeded by particles.seed), above the rough base's
+    glued beads (kind FIXED) when the scene declares one."""
     rng = np.random.default_rng(scene.particles.seed)
-    x, r = pour_positions(scene, spacing, rng)
+    if scene.rough_base is None:
+        x, r = pour_positions(scene, spacing, rng)
+        m = scene.particles.density_kgpm3 * 4.0 / 3.0 * np.pi * r**3
+        return State.new(x, r, m)
+    xb, rb = rough_base_positions(scene)
+    x, r = pour_positions(scene, spacing, rng, floor_offset=scene.rough_base.diameter_m)
     m = scene.particles.density_kgpm3 * 4.0 / 3.0 * np.pi * r**3
-    return State.new(x, r, m)
+    mb = scene.particles.density_kgpm3 * 4.0 / 3.0 * np.pi * rb**3
+    kind = np.concatenate([np.full(len(xb), FIXED, np.int8), np.zeros(len(x), np.int8)])
+    return State.new(np.vstack([xb, x]), np.concatenate([rb, r]), np.concatenate([mb, m]),
+                     kind=kind)
 
 
 def probe_arrays(probes) -> dict:
@@ -60,6 +71,9 @@ def probe_arrays(probes) -> dict:
     if probes.snapshots:
         out["probe_snapshots_t_s"] = np.array([t for t, _ in probes.snapshots])
         out["probe_snapshots_x_m"] = np.stack([x for _, x in probes.snapshots])
+    if probes.tilt:
+        for k, v in probes.tilt.items():
+            out[f"probe_tilt_{k}"] = np.asarray(v)
     return out
 
 

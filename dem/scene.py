@@ -59,6 +59,18 @@ SI units throughout. A scene declares what the physics is; nothing else runs::
     velocity_mps = [0, 0, -40]
     duration_s = 1.5e-3
 
+    [[stages]]
+    kind = "tilt"               # gravity turns about y until the layer slips
+    start_deg = 10.0
+    rate_deg_per_s = 10.0
+    max_deg = 90.0
+    slip_displacement_d = 0.5
+
+    [rough_base]                # optional: glued beads on the floor (fixed particles)
+    diameter_m = 0.01
+    spacing = 1.2               # lattice spacing [diameters]
+    jitter = 0.1                # random shift in x, y [diameters]
+
     [probes.binned_peak]        # optional probes; undeclared ones cost nothing
     every = 10
     r_bins = 20
@@ -78,7 +90,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 __all__ = ["SceneError", "Particles", "ContactLaw", "Friction", "Cohesion", "Wall", "TimeStep",
-           "PourStage", "ImpactStage", "BinnedPeakProbe", "EnergyProbe", "SnapshotProbe",
+           "PourStage", "ImpactStage", "TiltStage", "RoughBase", "BinnedPeakProbe", "EnergyProbe",
+           "SnapshotProbe",
            "Scene", "load_scene", "parse_scene", "STANDARD_GRAVITY_MPS2"]
 
 from scipy.constants import g as STANDARD_GRAVITY_MPS2  # noqa: E402
@@ -245,6 +258,36 @@ class ImpactStage:
 
 
 @dataclass(frozen=True)
+class RoughBase:
+    """Glued beads on the floor (fixed particles, dem.state.FIXED): a square lattice of
+    spheres of ``diameter_m`` [m] at ``spacing`` diameters, resting on the floor, each moved by
+    up to ``jitter`` diameters in x and y (seeded by ``seed``; at most (spacing - 1) / 2, so the
+    beads never overlap); the lab's container base is
+    roughened this way. They touch the grains with the scene's contact law, friction and
+    bridges, and never move."""
+
+    diameter_m: float
+    spacing: float = 1.2
+    jitter: float = 0.1
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class TiltStage:
+    """Tilt the layer: gravity turns about the y axis from ``start_deg`` at ``rate_deg_per_s``
+    [deg/s] (so +x points downslope) until the layer slips (the mean downslope displacement of
+    the moving grains exceeds ``slip_displacement_d`` grain diameters) or ``max_deg`` is
+    reached. The scene's own gravity gives its magnitude; theta = 0 is that gravity."""
+
+    kind: str = "tilt"
+    start_deg: float = 0.0
+    rate_deg_per_s: float = 10.0
+    max_deg: float = 90.0
+    slip_displacement_d: float = 0.5
+    every_s: float = 1e-3  # gravity and the displacement are updated this often [s]
+
+
+@dataclass(frozen=True)
 class BinnedPeakProbe:
     """Cylindrical bins around the vertical axis through axis_m (default: the impact point):
     r bins of r_width_m (default: particle diameter), z bins of z_width_m (default 2 d) down
@@ -286,12 +329,13 @@ class Scene:
     domain_top_m: float = float("inf")
     probes: dict = field(default_factory=dict)
     source: str = ""  # the TOML text
+    rough_base: RoughBase | None = None
 
     @property
     def effects(self) -> dict:
         """What this scene switches on (what the engine compiles and runs)."""
         return {"law": self.contact.law, "friction": self.friction is not None,
-                "cohesion": self.cohesion is not None,
+                "cohesion": self.cohesion is not None, "rough_base": self.rough_base is not None,
                 "gravity": any(g != 0 for g in self.gravity_mps2),
                 "walls": [w.type for w in self.walls], "probes": sorted(self.probes)}
 
@@ -303,7 +347,7 @@ class Scene:
 def parse_scene(doc: dict, source: str = "", where: str = "scene") -> Scene:
     """Validate a parsed TOML document into a :class:`Scene`."""
     _only(doc, {"particles", "gravity", "contact", "friction", "cohesion", "walls", "domain",
-                "time", "stages", "probes", "scene"}, where)
+                "time", "stages", "probes", "scene", "rough_base"}, where)
     p = doc.get("particles")
     if not isinstance(p, dict):
         raise SceneError(f"{where}: [particles] table required")
@@ -444,8 +488,22 @@ def parse_scene(doc: dict, source: str = "", where: str = "scene") -> Scene:
                 position_m=(px, py, pz),
                 velocity_mps=_vec3(s.get("velocity_mps", [0, 0, -40]), f"{sh}.velocity_mps"),
                 duration_s=_req(s, "duration_s", sh, positive=True)))
+        elif kind == "tilt":
+            _only(s, {"kind", "start_deg", "rate_deg_per_s", "max_deg", "slip_displacement_d",
+                      "every_s"}, sh)
+            t = TiltStage(
+                start_deg=_val(s.get("start_deg", 0.0), f"{sh}.start_deg", nonneg=True),
+                rate_deg_per_s=_val(s.get("rate_deg_per_s", 10.0), f"{sh}.rate_deg_per_s",
+                                    positive=True),
+                max_deg=_val(s.get("max_deg", 90.0), f"{sh}.max_deg", positive=True),
+                slip_displacement_d=_val(s.get("slip_displacement_d", 0.5),
+                                         f"{sh}.slip_displacement_d", positive=True),
+                every_s=_val(s.get("every_s", 1e-3), f"{sh}.every_s", positive=True))
+            if not t.start_deg < t.max_deg <= 180:
+                raise SceneError(f"{sh}: expected start_deg < max_deg <= 180")
+            stages.append(t)
         else:
-            raise SceneError(f"{sh}.kind: expected 'pour' or 'impact', got {kind!r}")
+            raise SceneError(f"{sh}.kind: expected 'pour', 'impact' or 'tilt', got {kind!r}")
 
     dom = doc.get("domain", {})
     _only(dom, {"top_m"}, "domain")
@@ -474,8 +532,18 @@ def parse_scene(doc: dict, source: str = "", where: str = "scene") -> Scene:
         _only(pr["snapshots"], {"every"}, "probes.snapshots")
         probes["snapshots"] = SnapshotProbe(_val(pr["snapshots"].get("every", 1000),
                                                  "probes.snapshots.every", int, positive=True))
+    rough = None
+    if "rough_base" in doc:
+        rb = doc["rough_base"]
+        _only(rb, {"diameter_m", "spacing", "jitter", "seed"}, "rough_base")
+        rough = RoughBase(_val(rb.get("diameter_m", d), "rough_base.diameter_m", positive=True),
+                          _val(rb.get("spacing", 1.2), "rough_base.spacing", positive=True),
+                          _val(rb.get("jitter", 0.1), "rough_base.jitter", nonneg=True),
+                          _val(rb.get("seed", particles.seed), "rough_base.seed", int))
+        if rough.spacing < 1.0:
+            raise SceneError("rough_base.spacing: expected >= 1 (the beads must not overlap)")
     return Scene(particles, contact, tuple(walls), gravity, friction, cohesion, time,
-                 tuple(stages), top, probes, source)
+                 tuple(stages), top, probes, source, rough)
 
 
 def _surface_offset(spec: str, projectile_d: float, where: str = "position_m[2]") -> float:

@@ -12,11 +12,12 @@ import numpy as np
 
 from . import kernels as K
 from .geometry import bed_surface
-from .scene import ImpactStage, PourStage, _surface_offset
+from .scene import ImpactStage, PourStage, TiltStage, _surface_offset
 from .simulation import Simulation
 from .state import BED, PROJECTILE
 
-__all__ = ["Probes", "run_pour", "add_projectile", "run_with_probes", "run_impact", "run_stage"]
+__all__ = ["Probes", "run_pour", "add_projectile", "run_with_probes", "run_impact", "run_stage",
+           "run_tilt", "tilted_gravity", "layer_displacement"]
 
 
 @dataclass
@@ -26,6 +27,7 @@ class Probes:
     binned: dict | None = None
     energy: list = field(default_factory=list)
     snapshots: list = field(default_factory=list)
+    tilt: dict | None = None
 
 
 
@@ -201,10 +203,97 @@ def run_impact(sim: Simulation, stage: ImpactStage, progress: bool = False,
 
 
 
+def tilted_gravity(g0: float, theta_deg: float) -> np.ndarray:
+    """Gravity of magnitude ``g0`` [m/s2] with the box tilted by theta about y: +x downslope,
+    (g0 sin theta, 0, -g0 cos theta) [m/s2]."""
+    t = math.radians(theta_deg)
+    return np.array([g0 * math.sin(t), 0.0, -g0 * math.cos(t)])
+
+
+def layer_displacement(x, x0, move, kind_mask=None, z_split=None):
+    """Mean downslope (x) displacement of the moving grains since ``x0`` [m]; with ``z_split``
+    (heights [m]), also the mean of the grains below the first and above the second (the
+    bottom and the top of the layer)."""
+    m = move if kind_mask is None else (move & kind_mask)
+    dx = x[m, 0] - x0[m, 0]
+    out = {"mean": float(dx.mean()) if dx.size else 0.0}
+    if z_split is not None and dx.size:
+        z = x0[m, 2]
+        lo, hi = z < z_split[0], z > z_split[1]
+        out["bottom"] = float(dx[lo].mean()) if lo.any() else 0.0
+        out["top"] = float(dx[hi].mean()) if hi.any() else 0.0
+    return out
+
+
+def run_tilt(sim: Simulation, stage: TiltStage, progress: bool = False) -> dict:
+    """Tilt the layer quasi-statically (gravity turns at ``rate_deg_per_s``) until it slips.
+
+    The angle at slip is where the mean downslope displacement of the moving grains (since
+    the start of the stage) first exceeds ``slip_displacement_d`` grain diameters. The mode says
+    how it failed: the bottom third of the layer moved with the top (``block``: the layer
+    slips as a whole, as the wet layers of the lab do) or it did not (``surface``: the top flows
+    over a layer that holds, as a dry pile does). Returns the angle, the mode and the traces
+    (angle, time, mean/bottom/top displacement) every ``every_s``."""
+    s = sim.state
+    g0 = float(np.linalg.norm(sim.g))
+    d = sim.scene.particles.diameter_m
+    move = sim.move
+    x0 = s.x.copy()
+    ids0 = s.ids.copy()
+    zg = s.x[move, 2]
+    z_split = (np.quantile(zg, 1 / 3), np.quantile(zg, 2 / 3)) if zg.size else (0.0, 0.0)
+    every = max(1, int(round(stage.every_s / sim.dt)))
+    rate = stage.rate_deg_per_s
+    theta0, t0 = stage.start_deg, s.t
+    trace = {"t_s": [], "theta_deg": [], "mean_m": [], "bottom_m": [], "top_m": []}
+    info = {"slipped": False, "theta_slip_deg": float("nan"), "mode": ""}
+    sim.g[:] = tilted_gravity(g0, theta0)
+    n_max = int(math.ceil((stage.max_deg - theta0) / rate / sim.dt)) + 1
+    bar = _progress(n_max, "tilt", progress)
+
+    def cb(sm):
+        st = sm.state
+        theta = theta0 + rate * (st.t - t0)
+        sm.g[:] = tilted_gravity(g0, min(theta, stage.max_deg))
+        # particles are reordered in memory at rebuilds: compare by identity
+        order = np.argsort(st.ids)
+        x_now = st.x[order]
+        mv = sm.move[order]
+        ref = x0[np.argsort(ids0)]
+        disp = layer_displacement(x_now, ref, mv, z_split=z_split)
+        trace["t_s"].append(st.t - t0)
+        trace["theta_deg"].append(theta)
+        trace["mean_m"].append(disp["mean"])
+        trace["bottom_m"].append(disp["bottom"])
+        trace["top_m"].append(disp["top"])
+        if bar is not None:
+            bar.n = min(st.step, n_max)
+            bar.set_postfix_str(f"theta {theta:.1f} deg, mean displacement "
+                                f"{disp['mean'] / d:.2f} d")
+        if disp["mean"] > stage.slip_displacement_d * d:
+            info.update(slipped=True, theta_slip_deg=theta,
+                        mode="block" if disp["bottom"] > 0.5 * disp["top"] else "surface")
+            return True
+        return theta >= stage.max_deg
+
+    wall0 = time.perf_counter()
+    sim.run(n_max, cb, every)
+    bar.close()
+    info.update(wall_s=time.perf_counter() - wall0, steps=s.step, t_s=s.t,
+                rate_deg_per_s=rate, start_deg=theta0, z_split_m=list(z_split),
+                trace={k: np.asarray(v) for k, v in trace.items()})
+    return info
+
+
 def run_stage(sim: Simulation, stage, progress: bool = False):
     """Run one stage; returns (info dict, Probes)."""
     if isinstance(stage, PourStage):
         return run_pour(sim, stage, progress), Probes()
     if isinstance(stage, ImpactStage):
         return run_impact(sim, stage, progress)
+    if isinstance(stage, TiltStage):
+        info = run_tilt(sim, stage, progress)
+        probes = Probes()
+        probes.tilt = info.pop("trace")
+        return info, probes
     raise TypeError(stage)

@@ -71,6 +71,7 @@ def test_scene_file_errors_name_the_file(tmp_path):
 def test_effects_of_a_scene():
     sc = load_scene(PRESET)
     assert sc.effects == {"law": "hooke", "friction": False, "cohesion": False, "gravity": True,
+                          "rough_base": False,
                           "walls": ["plane", "cylinder"], "probes": ["binned_peak", "energy"]}
     assert len(sc.hash) == 16
 
