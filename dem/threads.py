@@ -12,11 +12,11 @@ default (``threads=None``) a :class:`ThreadGovernor`
 - runs scenes below :data:`SERIAL_BELOW` particles on one thread (there two threads gained
   nothing even on an idle machine);
 - otherwise starts with every available CPU (or the count the previous simulation in this
-  process settled on) and, after :data:`FIRST_PROBE_S` and then every :data:`PROBE_EVERY_S` of
-  wall time, times one block of steps with another count between two blocks with the current
-  one; it switches when the other count is faster by :data:`SWITCH_MARGIN` in two probes in a
-  row. Results do not depend on
-  the thread count (the kernels sum in a fixed order), so switching changes the speed only.
+  process settled on) and, after 1, 2, 4, 8 and then every :data:`PROBE_EVERY_S` s of wall
+  time, times one block of steps with another count between two blocks with the current one;
+  it switches when the other count is faster by :data:`SWITCH_MARGIN` in two probes in a row.
+  Results do not depend on the thread count (the kernels sum in a fixed order), so switching
+  changes the speed only.
 
 An explicit ``threads=N`` is used as given (a benchmark, a Dask worker's single thread).
 """
@@ -35,7 +35,9 @@ __all__ = ["available_cpus", "ThreadGovernor", "SERIAL_BELOW", "PROBE_EVERY_S", 
 #: 2-core machine (dense lattice, linear spring; with friction alike): 2 threads against 1 is
 #: 0.83x at 216 particles, 1.02x at 512, 1.11x at 1,000, 1.18x at 2,197, 1.75x at 4,096.
 SERIAL_BELOW = 1000
-#: Wall time between probes of the other thread count [s] (the first one after FIRST_PROBE_S).
+#: Wall time between probes of the other thread count [s]: the first after FIRST_PROBE_S, then
+#: twice as long each time, up to PROBE_EVERY_S (1, 2, 4, 8, 10, 10, ... s), so that a probe
+#: that fell on a noisy block is soon repeated, and a long run pays ~1 % for probing.
 PROBE_EVERY_S = 10.0
 FIRST_PROBE_S = 1.0
 #: A new simulation starts with the count the last one in this process settled on, if that was
@@ -86,6 +88,8 @@ class ThreadGovernor:
         self.block_steps = 32
         self.steps_at = {}  # threads -> steps run with it
         self.switches = 0
+        self.probes = []  # (time [s], home, candidate, s/step home before, probe, home after)
+        self._interval = FIRST_PROBE_S
         self._next_probe = time.perf_counter() + FIRST_PROBE_S
         self._phase = None  # None, or (stage, candidate, rate of the first block)
         self._t0 = None
@@ -98,7 +102,7 @@ class ThreadGovernor:
     def describe(self) -> dict:
         return {"mode": self.mode, "available_cpus": self.max, "current": self.current,
                 "steps_at": {str(k): v for k, v in sorted(self.steps_at.items())},
-                "switches": self.switches}
+                "switches": self.switches, "probes": self.probes[-10:]}
 
     # -- the adaptive loop -------------------------------------------------------------
     def start_block(self, step: int):
@@ -136,6 +140,7 @@ class ThreadGovernor:
         # back home: compare the probe with the mean of the blocks before and after it
         home_rate = 0.5 * (ph["before"] + rate)
         faster = ph["probe"] < (1.0 - SWITCH_MARGIN) * home_rate
+        self.probes.append((round(now, 3), ph["home"], ph["cand"], ph["before"], ph["probe"], rate))
         if faster and ph.get("confirm"):
             self.current = ph["cand"]
             self.switches += 1
@@ -148,5 +153,6 @@ class ThreadGovernor:
             self.apply()
             return True
         self._phase = None
-        self._next_probe = now + PROBE_EVERY_S
+        self._interval = min(2.0 * self._interval, PROBE_EVERY_S)
+        self._next_probe = now + self._interval
         return True

@@ -1,0 +1,163 @@
+"""The wet, inclined layer's ingredients against analytic mechanics (issue 14, tests).
+
+- A sphere on a rough incline (Coulomb friction mu, no slip at the contact) rolls down with
+  a = (5/7) g sin(theta) while tan(theta) < (7/2) mu, and slides with a = g (sin(theta) - mu
+  cos(theta)) beyond (a solid sphere, I = 2/5 m r^2: e.g. Goldstein, Classical Mechanics).
+- A block on a plane slips when tan(theta) > mu: here four spheres in a square held together by
+  strong liquid bridges, resting on a frictional plane (no bridges to it), their rotation
+  switched off (a glued block does not turn); below the angle they stay, above it they slide
+  with a = g (sin(theta) - mu cos(theta)). Free to turn, frictional spheres are no block even
+  when bridged: they counter-rotate like meshing gears (in a square, half of them roll while
+  half slide; a triangle of touching spheres has such modes too, in 3-D) and move below that
+  angle: that is checked as well.
+- Two wet spheres drawn apart keep a bridge until the rupture distance and none beyond it.
+- A column of spheres hangs from a glued one as long as the weight below the top bridge is less
+  than the bridge force at contact, 2 pi R gamma cos(theta) (Willett et al. 2000, Eq. 13).
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from dem.scene import parse_scene
+from dem.simulation import Simulation
+from dem.stages import tilted_gravity
+from dem.state import FIXED, State
+
+D = 0.01
+R = D / 2
+RHO = 1909.86
+M = RHO * math.pi / 6 * D**3
+G = 9.80665
+
+
+def _scene(theta_deg=0.0, mu_pp=0.5, mu_pw=0.3, cohesion=None, walls=None, kn=2e5, e=0.5,
+           dtf=0.02, g=None):
+    doc = {"particles": {"diameter_m": D, "density_kgpm3": RHO, "count": 1},
+           "contact": {"law": "hooke", "stiffness_Npm": kn, "restitution": e},
+           "friction": {"mu_pp": mu_pp, "mu_pw": mu_pw},
+           "gravity": {"vector_mps2": list(tilted_gravity(G, theta_deg) if g is None else g)},
+           "walls": walls if walls is not None else
+           [{"type": "plane", "point_m": [0, 0, 0], "normal": [0, 0, 1]}],
+           "time": {"dt_fraction": dtf, "max_speed_mps": 1.0}}
+    if cohesion:
+        doc["cohesion"] = cohesion
+    return parse_scene(doc, repr(doc))
+
+
+def _accel_along_x(sim, t1=0.02, t2=0.06):
+    """Mean acceleration along x between t1 and t2 [m/s2] (after the contact has settled)."""
+    steps1 = int(t1 / sim.dt)
+    sim.run(steps1)
+    v1 = float(sim.state.v[:, 0].mean())
+    sim.run(int((t2 - t1) / sim.dt))
+    return (float(sim.state.v[:, 0].mean()) - v1) / (t2 - t1)
+
+
+@pytest.mark.parametrize("theta_deg", [10.0, 30.0, 55.0, 70.0])
+def test_a_sphere_on_a_rough_incline_rolls_or_slides(theta_deg):
+    mu = 0.3  # rolling without slip needs tan(theta) <= 3.5 mu = 1.05 (46.4 deg)
+    sc = _scene(theta_deg, mu_pw=mu)
+    # resting on the plane, pressed by its weight (the spring's static overlap)
+    st = State.new(np.array([[0.0, 0.0, R - M * G * math.cos(math.radians(theta_deg)) / 2e5]]),
+                   np.array([R]), np.array([M]))
+    sim = Simulation(sc, st)
+    a = _accel_along_x(sim)
+    t = math.radians(theta_deg)
+    if math.tan(t) < 3.5 * mu:
+        want = 5.0 / 7.0 * G * math.sin(t)
+        spin = sim.state.w[0, 1] * R  # rolling: v = w r (about +y for motion along +x)
+        assert spin == pytest.approx(sim.state.v[0, 0], rel=0.02)
+    else:
+        want = G * (math.sin(t) - mu * math.cos(t))
+    assert a == pytest.approx(want, rel=0.02)
+
+
+def _block(theta_deg, mu, turn=False):
+    """Four spheres in a square on the plane, bridged to one another, not to the plane; their
+    rotation switched off (``turn``: left on)."""
+    coh = {"surface_tension_Npm": 2.0, "bridge_volume_m3": 1e-3 * R**3, "walls": False}
+    sc = _scene(theta_deg, mu_pp=1.0, mu_pw=mu, cohesion=coh, kn=2e5)
+    x = np.array([[0, 0, R], [D, 0, R], [0, D, R], [D, D, R]], float)
+    sim = Simulation(sc, State.new(x, np.full(len(x), R), np.full(len(x), M)))
+    if not turn:
+        sim.inv_I[:] = 0.0  # an infinite moment of inertia: the spheres never turn
+    return sim
+
+
+@pytest.mark.parametrize("theta_deg", [20.0, 28.0, 35.0, 45.0])
+def test_a_bonded_block_slips_where_tan_theta_exceeds_mu(theta_deg):
+    mu = 0.6  # atan(0.6) = 30.96 deg
+    sim = _block(theta_deg, mu)
+    x0 = sim.state.x[:, 0].copy()
+    a = _accel_along_x(sim, 0.02, 0.08)
+    moved = float(np.mean(sim.state.x[:, 0] - x0))
+    t = math.radians(theta_deg)
+    if math.tan(t) < mu:
+        assert abs(moved) < 1e-3 * D and abs(a) < 0.01 * G
+    else:
+        assert a == pytest.approx(G * (math.sin(t) - mu * math.cos(t)), rel=0.03)
+    # the block stays a block: no pair pulled apart
+    d01 = np.linalg.norm(sim.state.x[0] - sim.state.x[1])
+    assert d01 < D * 1.01
+
+
+def test_bridged_spheres_free_to_turn_are_no_block():
+    """The check above can fail: free to turn, the four spheres roll and slide in turn
+    (opposite spins, meshing at their contacts) and move at 28 deg though tan(28 deg) < 0.6."""
+    sim = _block(28.0, 0.6, turn=True)
+    x0 = sim.state.x[:, 0].copy()
+    sim.run(int(0.08 / sim.dt))
+    assert float(np.mean(sim.state.x[:, 0] - x0)) > 0.1 * D
+    spins = sim.state.w[np.argsort(sim.state.ids), 1]
+    assert spins[0] * spins[1] < 0  # neighbours along x turn against each other
+
+
+def test_two_wet_spheres_drawn_apart_break_at_the_rupture_distance():
+    """A glued sphere and a free one leaving it at 0.05 m/s: the bridge slows it while the gap
+    is below the rupture distance, and it moves freely beyond (no gravity)."""
+    coh = {"surface_tension_Npm": 0.072, "bridge_volume_m3": 1e-2 * R**3}
+    sc = _scene(g=(0, 0, 0), cohesion=coh, walls=[], mu_pp=0.0, mu_pw=0.0, kn=2e5, dtf=0.01)
+    rup = sc.cohesion.rupture_distance_m
+    x = np.array([[0, 0, 0], [D, 0, 0]], float)
+    v = np.array([[0, 0, 0], [0.05, 0, 0]], float)
+    st = State.new(x, np.full(2, R), np.full(2, M), v=v, kind=[FIXED, 0])
+    sim = Simulation(sc, st)
+    gaps, speeds = [], []
+
+    def cb(s):
+        i = int(np.argmax(s.state.kind != FIXED))
+        gaps.append(float(np.linalg.norm(s.state.x[i] - s.state.x[1 - i])) - D)
+        speeds.append(float(s.state.v[i, 0]))
+        return gaps[-1] > 3 * rup
+
+    sim.run(10**6, cb, 1)
+    gaps, speeds = np.array(gaps), np.array(speeds)
+    inside = gaps < rup * 0.999
+    beyond = gaps > rup * 1.001
+    assert np.all(np.diff(speeds[inside]) < 0)  # pulled back all the way to the rupture
+    assert np.ptp(speeds[beyond][1:]) == 0.0  # nothing acts beyond it
+    assert sim.state.x[np.argmax(sim.state.kind == FIXED), 0] == 0.0  # the glued one stays
+
+
+@pytest.mark.parametrize("n,holds", [(4, True), (5, False)])
+def test_a_column_hangs_while_the_bridge_holds_its_weight(n, holds):
+    """Spheres hanging in a vertical column under a glued one; the bridge force at contact is
+    2 pi R gamma = 4.5 m g: four spheres hang, five pull the top bridge apart."""
+    gamma = 4.5 * M * G / (2 * math.pi * R)
+    coh = {"surface_tension_Npm": gamma, "bridge_volume_m3": 1e-2 * R**3}
+    sc = _scene(g=(0, 0, -G), cohesion=coh, walls=[], mu_pp=0.5, mu_pw=0.5, kn=2e5, dtf=0.02)
+    z = -D * np.arange(n + 1)  # touching
+    x = np.column_stack([np.zeros(n + 1), np.zeros(n + 1), z])
+    st = State.new(x, np.full(n + 1, R), np.full(n + 1, M), kind=[FIXED] + [0] * n)
+    sim = Simulation(sc, st)
+    sim.run(int(0.2 / sim.dt))
+    order = np.argsort(sim.state.ids)
+    zs = sim.state.x[order, 2]
+    gap_top = zs[0] - zs[1] - D
+    if holds:
+        assert gap_top < 0.1 * sc.cohesion.rupture_distance_m
+        assert np.all(np.diff(zs) < 0) and zs[-1] > -(n + 0.5) * D
+    else:
+        assert gap_top > sc.cohesion.rupture_distance_m  # the top bridge broke
