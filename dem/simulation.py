@@ -376,6 +376,8 @@ class Simulation:
             rho = np.hypot(pos[:, 0], pos[:, 1])
             for R in self.radii:
                 near |= (R - rho) < lim
+        if np.any(s.kind == FIXED):  # glued beads never touch a wall that matters
+            act = act & (s.kind != FIXED)
         return np.nonzero(near & act)[0]
 
     def _pair_half(self, finish: bool, half_dt: float):
@@ -484,7 +486,7 @@ class Simulation:
         over the particles, the messages are built only when something is wrong)."""
         s = self.state
         top = self.scene.domain_top_m
-        i, i_nan, k_pl, i_pl, i_cy, n_top = K._scan(s.x, s.r, s.active, self.maxov, self.planes,
+        i, i_nan, k_pl, i_pl, i_cy, n_top = K._scan(s.x, s.r, self.move, self.maxov, self.planes,
                                                     self.radii, top if math.isfinite(top)
                                                     else np.inf)
         if i_nan >= 0 or self.maxov[i] > self.max_overlap:
