@@ -33,13 +33,19 @@ def rough_base_positions(scene: Scene):
     of the box (or inside the cylinder), away from the side walls. Returns (x (M, 3), r (M,))."""
     rb = scene.rough_base
     floor, kind, size = _container(scene)
-    if floor is None or kind is None:
-        raise ValueError("rough_base: the scene needs a floor and a box or cylinder wall")
+    if floor is None or (kind is None and rb.region_m is None):
+        raise ValueError("rough_base: the scene needs a floor, and a box or cylinder wall or "
+                         "rough_base.region_m")
     rng = np.random.default_rng(rb.seed)
     d = rb.diameter_m
     a = rb.spacing * d
-    if kind == "box":
-        lo, hi = size
+    if rb.region_m is not None or kind == "box":
+        if rb.region_m is not None:
+            x0, x1, y0, y1 = rb.region_m
+            lo, hi = (x0, y0), (x1, y1)
+            kind = "box"
+        else:
+            lo, hi = size
         gx = np.arange(lo[0] + 0.5 * a, hi[0] - 0.5 * a + 1e-12, a)
         gy = np.arange(lo[1] + 0.5 * a, hi[1] - 0.5 * a + 1e-12, a)
         mx, my = np.meshgrid(gx, gy, indexing="ij")

@@ -70,6 +70,7 @@ SI units throughout. A scene declares what the physics is; nothing else runs::
     diameter_m = 0.01
     spacing = 1.2               # lattice spacing [diameters]
     jitter = 0.1                # random shift in x, y [diameters]
+    # region_m = [x0, x1, y0, y1] # where the beads lie (default: the box's floor)
 
     [probes.binned_peak]        # optional probes; undeclared ones cost nothing
     every = 10
@@ -270,6 +271,7 @@ class RoughBase:
     spacing: float = 1.2
     jitter: float = 0.1
     seed: int = 0
+    region_m: tuple | None = None  # (x0, x1, y0, y1) [m]: where the beads lie (default: the box)
 
 
 @dataclass(frozen=True)
@@ -535,11 +537,18 @@ def parse_scene(doc: dict, source: str = "", where: str = "scene") -> Scene:
     rough = None
     if "rough_base" in doc:
         rb = doc["rough_base"]
-        _only(rb, {"diameter_m", "spacing", "jitter", "seed"}, "rough_base")
+        _only(rb, {"diameter_m", "spacing", "jitter", "seed", "region_m"}, "rough_base")
+        region = rb.get("region_m")
+        if region is not None:
+            if not isinstance(region, list) or len(region) != 4:
+                raise SceneError("rough_base.region_m: expected [x0, x1, y0, y1]")
+            region = tuple(_val(v, f"rough_base.region_m[{k}]") for k, v in enumerate(region))
+            if not (region[1] > region[0] and region[3] > region[2]):
+                raise SceneError("rough_base.region_m: expected x1 > x0 and y1 > y0")
         rough = RoughBase(_val(rb.get("diameter_m", d), "rough_base.diameter_m", positive=True),
                           _val(rb.get("spacing", 1.2), "rough_base.spacing", positive=True),
                           _val(rb.get("jitter", 0.1), "rough_base.jitter", nonneg=True),
-                          _val(rb.get("seed", particles.seed), "rough_base.seed", int))
+                          _val(rb.get("seed", particles.seed), "rough_base.seed", int), region)
         if rough.spacing < 1.0:
             raise SceneError("rough_base.spacing: expected >= 1 (the beads must not overlap)")
     return Scene(particles, contact, tuple(walls), gravity, friction, cohesion, time,

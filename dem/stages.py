@@ -225,15 +225,19 @@ def layer_displacement(x, x0, move, kind_mask=None, z_split=None):
     return out
 
 
-def run_tilt(sim: Simulation, stage: TiltStage, progress: bool = False) -> dict:
+def run_tilt(sim: Simulation, stage: TiltStage, progress: bool = False, at_angles=(),
+             on_angle=None) -> dict:
     """Tilt the layer quasi-statically (gravity turns at ``rate_deg_per_s``) until it slips.
 
     The angle at slip is where the mean downslope displacement of the moving grains (since
     the start of the stage) first exceeds ``slip_displacement_d`` grain diameters. The mode says
-    how it failed: the bottom third of the layer moved with the top (``block``: the layer
-    slips as a whole, as the wet layers of the lab do) or it did not (``surface``: the top flows
-    over a layer that holds, as a dry pile does). Returns the angle, the mode and the traces
-    (angle, time, mean/bottom/top displacement) every ``every_s``."""
+    how it failed: the bottom third of the layer moved with it, at least a quarter of the top
+    third's displacement (``block``: the layer slips as a whole, as the wet layers of the lab
+    do), or it did not (``surface``: the top flows over a layer that holds, as a dry pile
+    does). Returns the angle, the mode and the traces
+    (angle, time, mean/bottom/top displacement) every ``every_s``. ``on_angle(sim, angle)`` is
+    called when the tilt passes each of ``at_angles`` [deg] (e.g. to checkpoint the layer
+    there, on its quasi-static way up), before the layer has slipped."""
     s = sim.state
     g0 = float(np.linalg.norm(sim.g))
     d = sim.scene.particles.diameter_m
@@ -247,6 +251,7 @@ def run_tilt(sim: Simulation, stage: TiltStage, progress: bool = False) -> dict:
     theta0, t0 = stage.start_deg, s.t
     trace = {"t_s": [], "theta_deg": [], "mean_m": [], "bottom_m": [], "top_m": []}
     info = {"slipped": False, "theta_slip_deg": float("nan"), "mode": ""}
+    pending = sorted(a for a in at_angles if a >= stage.start_deg)
     sim.g[:] = tilted_gravity(g0, theta0)
     n_max = int(math.ceil((stage.max_deg - theta0) / rate / sim.dt)) + 1
     bar = _progress(n_max, "tilt", progress)
@@ -254,6 +259,8 @@ def run_tilt(sim: Simulation, stage: TiltStage, progress: bool = False) -> dict:
     def cb(sm):
         st = sm.state
         theta = theta0 + rate * (st.t - t0)
+        while pending and theta >= pending[0] and on_angle is not None:
+            on_angle(sm, pending.pop(0))
         sm.g[:] = tilted_gravity(g0, min(theta, stage.max_deg))
         # particles are reordered in memory at rebuilds: compare by identity
         order = np.argsort(st.ids)
@@ -271,8 +278,11 @@ def run_tilt(sim: Simulation, stage: TiltStage, progress: bool = False) -> dict:
             bar.set_postfix_str(f"theta {theta:.1f} deg, mean displacement "
                                 f"{disp['mean'] / d:.2f} d")
         if disp["mean"] > stage.slip_displacement_d * d:
+            # block: the bottom third moved with the layer (at least a quarter of the top's
+            # displacement); surface: the top flowed over a bottom that held
             info.update(slipped=True, theta_slip_deg=theta,
-                        mode="block" if disp["bottom"] > 0.5 * disp["top"] else "surface")
+                        mode="block" if disp["bottom"] > 0.25 * disp["top"] else "surface",
+                        bottom_over_top=disp["bottom"] / disp["top"] if disp["top"] else 0.0)
             return True
         return theta >= stage.max_deg
 
