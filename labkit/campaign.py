@@ -34,8 +34,8 @@ from .reduce import ReductionParams, params_from_setup, reduce_trace
 __all__ = ["IngestResult", "ingest_campaign", "write_ingest", "SHOT_COLUMNS",
            "MANIFEST_COLUMNS", "PARALLEL_MIN_SHOTS"]
 
-SHOT_COLUMNS = ["run_id", "W", "theta_deg", "outcome", "waveform", "thickness_mm", "date",
-                "notes", "alpha_peak_mps2", "t_peak_s", "onset_s", "baseline_mps2",
+SHOT_COLUMNS = ["run_id", "W", "theta_deg", "outcome", "waveform", "thickness_mm", "speed_mps",
+                "date", "notes", "alpha_peak_mps2", "t_peak_s", "onset_s", "baseline_mps2",
                 "noise_rms_mps2", "snr", "polarity", "flags", "sampling_rate_hz", "n_samples",
                 "format", "sha256"]
 MANIFEST_COLUMNS = ["input", "kind", "run_id", "line", "status", "reason"]
@@ -224,9 +224,12 @@ def _reduce_one(task):
                                    run["line"])
     th = run.get("thickness_mm")
     thickness = th if th is not None and not pd.isna(th) else setup.layer_thickness_m * 1e3
+    sp = run.get("speed_mps")
+    speed = sp if sp is not None and not pd.isna(sp) else setup.impact_speed_mps
     row = {
         "run_id": run["run_id"], "W": run["W"], "theta_deg": run["theta_deg"],
         "outcome": run["outcome"], "waveform": str(rel), "thickness_mm": thickness,
+        "speed_mps": speed,
         "date": run.get("date") or "", "notes": run.get("notes") or "",
         "alpha_peak_mps2": res.alpha_peak_mps2, "t_peak_s": res.t_peak_s,
         "onset_s": res.onset_s, "baseline_mps2": res.baseline_mps2,

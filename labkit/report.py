@@ -225,7 +225,8 @@ def write_report(a: Analysis, out_dir, *, title: str | None = None, command: str
     shot_rows = "".join(
         f"<tr><td><a href='shots/{html.escape(str(r.run_id))}.png'>"
         f"{html.escape(str(r.run_id))}</a></td><td>{readable(r.W)}</td>"
-        f"<td>{readable(r.theta_deg)}</td><td>{readable(r.alpha_peak_mps2)}</td>"
+        f"<td>{readable(r.theta_deg)}</td><td>{readable(r.speed_mps)}</td>"
+        f"<td>{readable(r.alpha_peak_mps2)}</td>"
         f"<td>{html.escape(str(r.outcome))}</td><td>{readable(r.snr)}</td>"
         f"<td>{html.escape(str(r.flags or ''))}</td>"
         f"<td>{'yes' if r.run_id in used else 'no'}</td></tr>"
@@ -234,7 +235,7 @@ def write_report(a: Analysis, out_dir, *, title: str | None = None, command: str
                if a.theta_m_mode == "plateau" else
                "interpolated &theta;<sub>m</sub>(W) of each shot, taken as exact")
     shot_table = ("<table class='t'><tr><th>run_id (plot)</th><th>W</th><th>&theta; [deg]</th>"
-                  "<th>&alpha;<sub>peak</sub> [m/s&sup2;]</th><th>outcome</th><th>SNR</th>"
+                  "<th>V [m/s]</th><th>&alpha;<sub>peak</sub> [m/s&sup2;]</th><th>outcome</th><th>SNR</th>"
                   "<th>flags</th><th>in the k fit</th></tr>" + shot_rows + "</table>")
     notes = "".join(f"<p class='warn'>{html.escape(n)}</p>" for n in a.notes)
     hashes = pd.DataFrame([{"file": k, "sha256": v} for k, v in ing.campaign.hashes.items()])
@@ -250,7 +251,10 @@ def write_report(a: Analysis, out_dir, *, title: str | None = None, command: str
         ("base", a.base.describe()),
         ("projectile D [mm], mass [g]", f"{setup.projectile_diameter_m * 1e3:g}, "
                                          f"{setup.projectile_mass_kg * 1e3:g}"),
-        ("impact speed V [m/s]", f"{setup.impact_speed_mps:g} +/- {setup.impact_speed_err_mps:g}"),
+        ("impact speed V [m/s]", f"{setup.impact_speed_mps:g} +/- {setup.impact_speed_err_mps:g}"
+         + (f"; per shot (runs.csv speed_mps) {readable(ing.shots.speed_mps.min())} to "
+            f"{readable(ing.shots.speed_mps.max())}"
+            if len(ing.shots) and ing.shots.speed_mps.nunique() > 1 else "")),
         ("g [m/s2]", readable(g)), ("sampling rate", _rate(setup.sampling_rate_hz)),
     ], columns=["quantity", "value"])
     title = title or f"labkit report: {setup.name}"

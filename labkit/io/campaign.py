@@ -208,8 +208,8 @@ def load_runs(path):
     Returns
     -------
     runs : pandas.DataFrame
-        Accepted rows with columns run_id, W, theta_deg, outcome, waveform, thickness_mm, date,
-        notes and ``line`` (1-based line in runs.csv).
+        Accepted rows with columns run_id, W, theta_deg, outcome, waveform, thickness_mm,
+        speed_mps, date, notes and ``line`` (1-based line in runs.csv).
     violations : list of raw_data_schema.Violation
         One per broken rule; the rows concerned are not in ``runs``.
     """
