@@ -36,6 +36,13 @@ def _parser():
                    help="independent beds (Dask tasks too); the law's error then includes the "
                         "scatter between beds (default 1)")
     q.add_argument("--quiet", action="store_true")
+    w = sub.add_parser("campaign", help="a simulated lab campaign on wet inclined layers: tilt "
+                       "tests and impacts on Dask, written for labkit ingest / report")
+    w.add_argument("--preset", default="wet_quick", help="wet_quick, wet, or a preset TOML file")
+    w.add_argument("--out", type=Path, required=True, help="campaign folder (resumable)")
+    w.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
+    w.add_argument("--workers", type=int, default=None, help="local workers (default: cores)")
+    w.add_argument("--quiet", action="store_true")
     f = sub.add_parser("fit", help="refit the stored impacts of a run folder")
     f.add_argument("run_dir", type=Path)
     f.add_argument("--out", type=Path, required=True, help="attenuation.json to write")
@@ -48,6 +55,43 @@ def _print_flags(summary: dict):
         print(f"dem: note: {summary['smoke_test']}", file=sys.stderr)
     for msg in summary.get("flags", []):
         print(f"dem: warning: {msg}", file=sys.stderr)
+
+
+def _print_campaign(summary: dict):
+    """theta_m per W, the shots, the checks; warnings on stderr."""
+    if summary.get("smoke_test"):
+        print("dem: note: smoke-test preset: one small layer and a few shots check the "
+              "pipeline; too few for theta_m(W) or k", file=sys.stderr)
+    print("theta_m (slip angle of the tilt test) per W:")
+    for r in summary["theta_m"]:
+        if r["n"]:
+            sd = f" +/- {r['theta_m_sd_deg']:.2f} (sd)" if r["theta_m_sd_deg"] is not None else ""
+            print(f"  W = {r['W']:g}: {r['theta_m_mean_deg']:.2f} deg{sd}, {r['n']} layer(s), "
+                  f"slip mode {', '.join(r['modes'])}")
+        if r["never_slipped_seeds"]:
+            print(f"dem: warning: W = {r['W']:g}: layer(s) {r['never_slipped_seeds']} did not "
+                  "slip below the largest angle: theta_m above it, not in theta_m.csv",
+                  file=sys.stderr)
+    for r in summary["rate_check"]:
+        if r["theta_slip_deg"] is not None and r["at_plan_rate_deg"] is not None:
+            print(f"  rate check W = {r['W']:g}: {r['theta_slip_deg']:.2f} deg at "
+                  f"{r['rate_deg_per_s']:g} deg/s against {r['at_plan_rate_deg']:.2f}")
+    sh = summary["shots"]
+    print(f"impacts: {sh['impacts']} ({sh['collapse']} collapse, {sh['crater']} crater)")
+    for c in summary["controls"]:
+        if c["outcome"] == "collapse":
+            print(f"dem: warning: control {c['run_id']} (no projectile) collapsed at "
+                  f"{c['theta_deg']:g} deg: the layer fails there on its own", file=sys.stderr)
+    noise = [c["noise_peak_mps2"] for c in summary["controls"]]
+    if noise:
+        print(f"controls (no projectile): largest excursion of the base record "
+              f"{max(noise):.3g} m/s2")
+    for fl in summary["failed"]:
+        print(f"dem: task failed: {fl['task']}: {fl['error']}", file=sys.stderr)
+    print(f"campaign: {summary['out']} ({summary['files']['runs']} shots in runs.csv, "
+          f"{summary['files']['theta_m_rows']} tilt tests in theta_m.csv) in "
+          f"{summary['wall_s']:.0f} s\nnext: labkit ingest {summary['out']}; "
+          f"labkit report {summary['out']}")
 
 
 def main(argv=None) -> int:
@@ -89,6 +133,12 @@ def main(argv=None) -> int:
             print(f"k for the lab geometry: {summary.get('k_lab', '')}")
             print(f"attenuation: {summary['attenuation']}\nreport: {summary['report']}")
             return 1 if failed else 0
+        if a.cmd == "campaign":
+            from .campaign import run_campaign
+
+            summary = run_campaign(a.preset, a.out, a.scheduler, a.workers, not a.quiet)
+            _print_campaign(summary)
+            return 1 if summary["failed"] else 0
         if a.cmd == "fit":
             from .reproduce import refit
 

@@ -335,11 +335,13 @@ def impact_shot(spec: LayerSpec, layer_path, out_path, theta_deg: float, speed_m
     outcome = "collapse" if disp > collapse_d * d else "crater"
     t = np.asarray(rec_t) - t_imp
     a = np.asarray(rec_a)
+    base = float(np.mean(a[t <= 0]))  # the layer's weight on the base: ~ g cos(theta)
     meta = {"theta_deg": theta_deg, "speed_mps": speed_mps, "outcome": outcome,
             "mean_downslope_d": disp / d, "collapse_d": collapse_d, "after_s": after_s,
             "creep_s": creep_s, "pre_s": pre_s, "dt_s": sim.dt, "W": spec.W,
             "projectile_d_m": 2 * rp, "projectile_mass_kg": mp,
-            "spec": spec.to_dict(), "alpha_peak_dem_mps2": float(np.max(np.abs(a[t > 0])))}
+            "spec": spec.to_dict(), "baseline_dem_mps2": base,
+            "alpha_peak_dem_mps2": float(np.max(np.abs(a[t > 0] - base)))}
     atomic_savez(out_path, meta=np.array(json.dumps(meta, default=float)), t_s=t, accel_mps2=a,
                  x_before=x_before, x_after=x_after, kind=s.kind[order])
     return meta

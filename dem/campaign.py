@@ -1,0 +1,432 @@
+"""A simulated campaign of the experiment: tilt tests and impacts on wet, inclined layers, run as
+Dask tasks and written as a campaign folder in the lab's raw-data format, for ``labkit ingest`` and
+``labkit report`` unchanged (``dem`` and ``labkit`` meet through these files, not an import).
+
+What it does, per water content W and realisation (seed) of the plan:
+
+1. prepare the layer (:func:`dem.layer.prepare_layer`) and tilt it at ``tilt_rate_deg_per_s``
+   until it slips (:func:`dem.layer.tilt_test`): the slip angle is one row of ``theta_m.csv``
+   (the lab's tilt test); on the way up, a checkpoint every ``checkpoint_step_deg``;
+2. impacts on that layer, each from the checkpoint of an angle ``shot_gap_deg`` to
+   ``shot_span_deg`` below the layer's own slip angle (the lab shoots a standing layer), at a
+   speed drawn from a gamma distribution (mean ``speed_mean_mps``, relative sd ``speed_cv``,
+   redrawn above ``speed_max_mps``: the soft spring's overlap limit); each one row of
+   ``runs.csv`` and one waveform (the simulated base accelerometer on the lab's clock,
+   :func:`dem.layer.lab_record`) with its outcome (crater / collapse) from the layer's motion;
+3. control records (no projectile: the layer alone at the angle, its noise), DEM-only;
+4. a tilt-rate check: the first seed's layer of each W tilted again at
+   ``rate_check_deg_per_s`` (the slip angle's dependence on the rate: the quasi-static limit).
+
+The folder: ``campaign.toml``, ``runs.csv``, ``theta_m.csv``, ``waveforms/*.csv`` (what labkit
+reads) and ``dem/`` (layers, checkpoints, tilt traces, shots with the grains' positions,
+``summary.json`` with every task's outcome, failures included). Each task writes its result
+atomically, so a rerun skips the work already done.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import time
+import tomllib
+import traceback
+from dataclasses import MISSING, asdict, dataclass, fields
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from .files import atomic_json, atomic_write_text
+from .layer import LayerSpec, impact_shot, lab_record, prepare_layer, tilt_test
+from .scene import SceneError
+
+__all__ = ["CampaignPlan", "load_campaign_preset", "plan_shots", "run_campaign",
+           "CAMPAIGN_PRESETS", "LAB_RATE_HZ"]
+
+CAMPAIGN_PRESETS = ("wet_quick", "wet")
+#: The lab's accelerometer sampling rate [Hz] (paper: 50 kS/s), on the scaled clock.
+LAB_RATE_HZ = 5e4
+
+
+@dataclass(frozen=True)
+class CampaignPlan:
+    """What a campaign runs (a preset's [campaign] table; [layer] overrides LayerSpec's
+    defaults). Angles [deg], rates [deg/s], speeds [m/s], masses [kg], times [s]."""
+
+    name: str
+    W: tuple
+    seeds: tuple
+    tilt_rate_deg_per_s: float
+    tilt_start_deg: float
+    checkpoint_step_deg: float
+    shots_per_layer: int
+    shot_span_deg: float
+    shot_gap_deg: float
+    speed_mean_mps: float
+    speed_cv: float
+    speed_max_mps: float
+    projectile_d: float
+    projectile_mass_kg: float
+    after_s: float
+    controls_per_layer: int = 1
+    rate_check_deg_per_s: float = 0.0
+    max_deg: float = 89.0
+    seed: int = 0
+    smoke_test: bool = False
+    layer: tuple = ()
+
+    def spec(self, W: float, seed: int) -> LayerSpec:
+        return LayerSpec(W=float(W), seed=int(seed), **dict(self.layer))
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["layer"] = dict(self.layer)
+        return d
+
+
+_LAYER_KEYS = {f.name for f in fields(LayerSpec)} - {"W", "seed", "extra"}
+
+
+def load_campaign_preset(preset) -> CampaignPlan:
+    """A shipped campaign preset (``wet_quick``, ``wet``) or a TOML file with a [campaign] and
+    an optional [layer] table. Unknown or missing keys are errors that name them."""
+    if str(preset) in CAMPAIGN_PRESETS:
+        text = resources.files("dem.presets").joinpath(f"{preset}.toml").read_text("utf-8")
+    else:
+        text = Path(preset).read_text("utf-8")
+    doc = tomllib.loads(text)
+    extra = set(doc) - {"campaign", "layer"}
+    if extra or "campaign" not in doc:
+        raise SceneError(f"{preset}: a campaign preset has a [campaign] table and optionally "
+                         f"[layer]; found {sorted(doc)}")
+    c = dict(doc["campaign"])
+    names = {f.name for f in fields(CampaignPlan)} - {"layer"}
+    required = {f.name for f in fields(CampaignPlan) if f.default is MISSING}
+    bad = set(c) - names
+    if bad:
+        raise SceneError(f"{preset}: campaign: unknown key(s) {sorted(bad)}; allowed "
+                         f"{sorted(names)}")
+    missing = required - set(c)
+    if missing:
+        raise SceneError(f"{preset}: campaign: missing key(s) {sorted(missing)}")
+    lay = dict(doc.get("layer", {}))
+    bad = set(lay) - _LAYER_KEYS
+    if bad:
+        raise SceneError(f"{preset}: layer: unknown key(s) {sorted(bad)}; allowed "
+                         f"{sorted(_LAYER_KEYS)}")
+    c["W"] = tuple(float(w) for w in c["W"])
+    c["seeds"] = tuple(int(s) for s in c["seeds"])
+    if any(not 0 <= w < 1 for w in c["W"]):
+        raise SceneError(f"{preset}: campaign.W must lie in [0, 1); got {c['W']}")
+    if not 0 < c["shot_gap_deg"] < c["shot_span_deg"]:
+        raise SceneError(f"{preset}: campaign: need 0 < shot_gap_deg < shot_span_deg")
+    if c["speed_mean_mps"] >= c["speed_max_mps"] or c["speed_cv"] <= 0:
+        raise SceneError(f"{preset}: campaign: need speed_cv > 0 and speed_mean_mps < "
+                         "speed_max_mps")
+    return CampaignPlan(layer=tuple(sorted(lay.items())), **c)
+
+
+# ---------------------------------------------------------------------------- tasks
+
+def _layer_dir(out: Path, W: float, seed: int) -> Path:
+    return out / "dem" / "layers" / f"W{W:g}_s{seed}"
+
+
+def layer_task(plan_d: dict, W: float, seed: int, layer_dir: str) -> dict:
+    """Prepare one layer and tilt it (checkpoints on the way up); writes ``tilt.json``."""
+    import numba
+
+    numba.set_num_threads(1)
+    plan = CampaignPlan(**{**plan_d, "layer": tuple(sorted(plan_d["layer"].items()))})
+    spec = plan.spec(W, seed)
+    d = Path(layer_dir)
+    d.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    layer_path = d / "layer.npz"
+    info_path = d / "layer.json"
+    if not layer_path.exists() or not info_path.exists():
+        info = prepare_layer(spec, layer_path, threads=1)
+        atomic_json(info_path, info)
+    info = json.loads(info_path.read_text())
+    step = plan.checkpoint_step_deg
+    angles = np.arange(math.ceil(plan.tilt_start_deg / step) * step + step, plan.max_deg, step)
+    meta = tilt_test(spec, layer_path, d / "tilt.npz", plan.tilt_rate_deg_per_s,
+                     plan.tilt_start_deg, plan.max_deg, tuple(angles), d, threads=1)
+    meta.update(layer=info, W=W, seed=seed, wall_s=time.perf_counter() - t0)
+    atomic_json(d / "tilt.json", meta)
+    return meta
+
+
+def rate_task(plan_d: dict, W: float, seed: int, layer_dir: str, rate: float) -> dict:
+    """The same layer tilted again at another rate (no checkpoints)."""
+    import numba
+
+    numba.set_num_threads(1)
+    plan = CampaignPlan(**{**plan_d, "layer": tuple(sorted(plan_d["layer"].items()))})
+    spec = plan.spec(W, seed)
+    d = Path(layer_dir)
+    t0 = time.perf_counter()
+    meta = tilt_test(spec, d / "layer.npz", d / f"tilt_rate{rate:g}.npz", rate,
+                     plan.tilt_start_deg, plan.max_deg, threads=1)
+    meta.update(W=W, seed=seed, rate_deg_per_s=rate, wall_s=time.perf_counter() - t0)
+    atomic_json(d / f"tilt_rate{rate:g}.json", meta)
+    return meta
+
+
+def shot_task(plan_d: dict, shot: dict) -> dict:
+    """One impact (or control) from a tilt checkpoint; writes ``dem/shots/RUN.npz`` and the
+    labkit waveform (impacts only)."""
+    import numba
+
+    numba.set_num_threads(1)
+    plan = CampaignPlan(**{**plan_d, "layer": tuple(sorted(plan_d["layer"].items()))})
+    spec = plan.spec(shot["W"], shot["seed"])
+    t0 = time.perf_counter()
+    meta = impact_shot(spec, shot["checkpoint"], shot["dem_path"], shot["theta_deg"],
+                       shot["speed_mps"], after_s=plan.after_s, projectile_d=plan.projectile_d,
+                       projectile_mass_kg=plan.projectile_mass_kg, threads=1)
+    if shot.get("waveform_path"):
+        with np.load(shot["dem_path"]) as z:
+            t, a = lab_record(z["t_s"], z["accel_mps2"], meta["projectile_d_m"], LAB_RATE_HZ)
+        buf = io.StringIO()
+        buf.write("time_s,accel_mps2\n")
+        np.savetxt(buf, np.column_stack([t, a]), fmt="%.9g", delimiter=",")
+        atomic_write_text(shot["waveform_path"], buf.getvalue())
+    meta.update(shot)
+    meta["wall_s"] = time.perf_counter() - t0
+    atomic_json(Path(shot["dem_path"]).with_suffix(".json"), meta)
+    return meta
+
+
+def _safe(fn, *args):
+    try:
+        return {"ok": True, **fn(*args)}
+    except Exception as exc:  # noqa: BLE001 - reported; the campaign goes on
+        return {"ok": False, "task": f"{fn.__name__}{args[1:]!r}"[:300],
+                "error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc()}
+
+
+# ---------------------------------------------------------------------------- planning
+
+def _speeds(rng, n, plan: CampaignPlan):
+    shape = 1.0 / plan.speed_cv**2
+    out = []
+    while len(out) < n:  # redraw above the cap (not clipped: no pile-up at the cap)
+        v = rng.gamma(shape, plan.speed_mean_mps / shape)
+        if 0 < v <= plan.speed_max_mps:
+            out.append(float(v))
+    return out
+
+
+def plan_shots(plan: CampaignPlan, tilt: dict, iw: int, out: Path) -> list[dict]:
+    """The impacts and controls on one tilted layer: angles among its checkpoints within
+    [slip - span, slip - gap] (of ``max_deg`` if it never slipped), speeds from the gamma law;
+    one seeded stream per layer, so a rerun plans the same shots."""
+    W, seed = tilt["W"], tilt["seed"]
+    top = tilt["theta_slip_deg"] if tilt["slipped"] else plan.max_deg
+    cps = {float(k): v for k, v in tilt["checkpoints"].items()}
+    ok = sorted(a for a in cps if top - plan.shot_span_deg <= a <= top - plan.shot_gap_deg)
+    if not ok:
+        return []
+    rng = np.random.default_rng([plan.seed, iw, seed])
+    angles = rng.choice(ok, plan.shots_per_layer + plan.controls_per_layer)
+    speeds = _speeds(rng, plan.shots_per_layer, plan) + [0.0] * plan.controls_per_layer
+    shots = []
+    for k, (th, v) in enumerate(zip(angles, speeds, strict=True)):
+        control = v == 0.0
+        run_id = f"DEM-W{round(W * 1e4):04d}-s{seed}-{'c' if control else ''}{k:02d}"
+        shots.append({"run_id": run_id, "W": W, "seed": seed, "theta_deg": float(th),
+                      "speed_mps": v, "checkpoint": cps[float(th)],
+                      "dem_path": str(out / "dem" / "shots" / f"{run_id}.npz"),
+                      "waveform_path": None if control else
+                      str(out / "waveforms" / f"{run_id}.csv"),
+                      "layer_theta_slip_deg": tilt["theta_slip_deg"] if tilt["slipped"] else None})
+    return shots
+
+
+# ---------------------------------------------------------------------------- the folder
+
+def _campaign_toml(plan: CampaignPlan, preset_name: str, shots: list[dict],
+                   thickness_mm: float) -> str:
+    spec = plan.spec(0.0, 0)
+    d_mm = spec.grain_d_m * 1e3
+    v = np.array([s["speed_mps"] for s in shots]) if shots else np.array([plan.speed_mean_mps])
+    lines = [
+        f"# Simulated campaign written by dem (dem campaign --preset {preset_name}); the DEM's",
+        "# own records (layers, tilt traces, every shot's grains) are in dem/.",
+        "[campaign]",
+        f'name = "{plan.name}"',
+        f'description = "DEM: {len(plan.W)} water contents x {len(plan.seeds)} layers, tilt '
+        f'tests at {plan.tilt_rate_deg_per_s:g} deg/s and impacts; time on the lab clock '
+        f'(t_dem x sqrt(6 mm / D)); Bond number {spec.bond_number:.3g}"',
+        "",
+        "[setup]",
+        f"grain_diameter_mm = {d_mm:g}",
+        f"grain_dispersion = {spec.dispersion:g}",
+        f"grain_density_kgpm3 = {spec.density_kgpm3:.6g}",
+        f"container_width_mm = {spec.width_d * d_mm:g}",
+        f"container_length_mm = {spec.length_d * d_mm:g}",
+        f"layer_thickness_mm = {thickness_mm:.6g}",
+        f"projectile_diameter_mm = {plan.projectile_d * d_mm:g}",
+        f"projectile_mass_g = {plan.projectile_mass_kg * 1e3:g}",
+        f"impact_speed_mps = {float(v.mean()):.4g}   # mean; runs.csv speed_mps per shot",
+        f"impact_speed_err_mps = {float(v.std()):.4g}   # their sd",
+        "gravity_mps2 = 9.80665",
+        "",
+        "[accelerometer]",
+        f"sampling_rate_hz = {LAB_RATE_HZ:g}",
+        'unit = "m/s^2"',
+        'time_unit = "s"',
+        '# the grains at the base are pushed up by the beads: the spike is positive',
+        'polarity = "positive"',
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def _csv(rows: list[dict], cols: list[str]) -> str:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, cols, extrasaction="ignore", lineterminator="\n")
+    w.writeheader()
+    w.writerows(rows)
+    return buf.getvalue()
+
+
+def write_campaign_files(out: Path, plan: CampaignPlan, preset_name: str, tilts: list[dict],
+                         shots: list[dict]) -> dict:
+    """campaign.toml, runs.csv and theta_m.csv from the finished tasks (atomic writes)."""
+    impacts = [s for s in shots if s["speed_mps"] > 0]
+    thick = {(t["W"], t["seed"]): t["layer"]["thickness_d"] * t["layer"]["spec"]["grain_d_m"]
+             * 1e3 for t in tilts}
+    mean_thick = float(np.mean(list(thick.values())))
+    rows = []
+    for s in sorted(impacts, key=lambda s: s["run_id"]):
+        slip = s.get("layer_theta_slip_deg")
+        rows.append({"run_id": s["run_id"], "W": f"{s['W']:g}", "theta_deg": f"{s['theta_deg']:g}",
+                     "outcome": s["outcome"],
+                     "waveform": Path(s["waveform_path"]).relative_to(out).as_posix(),
+                     "thickness_mm": f"{thick[(s['W'], s['seed'])]:.4g}",
+                     "speed_mps": f"{s['speed_mps']:.4g}",
+                     "notes": f"DEM layer seed {s['seed']}; its slip angle "
+                              + (f"{slip:.2f} deg" if slip is not None else "above max")
+                              + f"; mean downslope motion {s['mean_downslope_d']:.3f} d"})
+    atomic_write_text(out / "runs.csv", _csv(rows, ["run_id", "W", "theta_deg", "outcome",
+                                                    "waveform", "thickness_mm", "speed_mps",
+                                                    "notes"]))
+    tm = [{"W": f"{t['W']:g}", "theta_m_deg": f"{t['theta_slip_deg']:.3f}"}
+          for t in sorted(tilts, key=lambda t: (t["W"], t["seed"])) if t["slipped"]]
+    atomic_write_text(out / "theta_m.csv", _csv(tm, ["W", "theta_m_deg"]))
+    atomic_write_text(out / "campaign.toml", _campaign_toml(plan, preset_name, impacts,
+                                                            mean_thick))
+    return {"runs": len(rows), "theta_m_rows": len(tm), "layer_thickness_mm": mean_thick}
+
+
+def _theta_table(tilts: list[dict]) -> list[dict]:
+    out = []
+    for W in sorted({t["W"] for t in tilts}):
+        th = [t["theta_slip_deg"] for t in tilts if t["W"] == W and t["slipped"]]
+        never = [t["seed"] for t in tilts if t["W"] == W and not t["slipped"]]
+        out.append({"W": W, "n": len(th), "theta_m_mean_deg": float(np.mean(th)) if th else None,
+                    "theta_m_sd_deg": float(np.std(th, ddof=1)) if len(th) > 1 else None,
+                    "modes": sorted({t["mode"] for t in tilts if t["W"] == W and t["slipped"]}),
+                    "never_slipped_seeds": never})
+    return out
+
+
+def run_campaign(preset, out_dir, scheduler: str | None = None, n_workers: int | None = None,
+                 progress: bool = True, client=None) -> dict:
+    """Run (or resume) a simulated campaign into ``out_dir``; returns its summary (also written
+    to ``out_dir/dem/summary.json``). Failed tasks are listed there and left out of the
+    campaign files, which say how many shots they hold."""
+    import contextlib
+
+    from .ensemble import _collect, dask_client
+
+    plan = load_campaign_preset(preset)
+    preset_name = str(preset) if str(preset) in CAMPAIGN_PRESETS else Path(preset).stem
+    out = Path(out_dir)
+    (out / "dem" / "shots").mkdir(parents=True, exist_ok=True)
+    (out / "waveforms").mkdir(parents=True, exist_ok=True)
+    plan_d = plan.to_dict()
+    atomic_json(out / "dem" / "plan.json", {"preset": preset_name, **plan_d})
+    t0 = time.perf_counter()
+    failed = []
+    ctx = contextlib.nullcontext(client) if client is not None else dask_client(scheduler,
+                                                                                n_workers)
+    with ctx as cl:
+        # 1. layers and their tilt tests
+        tilts, todo = [], []
+        for W in plan.W:
+            for seed in plan.seeds:
+                ld = _layer_dir(out, W, seed)
+                if (ld / "tilt.json").exists():
+                    tilts.append(json.loads((ld / "tilt.json").read_text()))
+                else:
+                    todo.append(cl.submit(_safe, layer_task, plan_d, W, seed, str(ld),
+                                          pure=False, key=f"layer-W{W:g}-s{seed}"))
+        for r in _collect(cl, todo, "layers", progress):
+            (tilts if r.pop("ok") else failed).append(r)
+        # 2. shots, controls and the rate checks
+        shots, todo = [], []
+        for t in tilts:
+            for s in plan_shots(plan, t, plan.W.index(t["W"]), out):
+                p = Path(s["dem_path"]).with_suffix(".json")
+                if p.exists():
+                    shots.append(json.loads(p.read_text()))
+                else:
+                    todo.append(cl.submit(_safe, shot_task, plan_d, s, pure=False,
+                                          key=f"shot-{s['run_id']}"))
+        rates = []
+        if plan.rate_check_deg_per_s > 0:
+            for t in tilts:
+                if t["seed"] != plan.seeds[0]:
+                    continue
+                ld = _layer_dir(out, t["W"], t["seed"])
+                p = ld / f"tilt_rate{plan.rate_check_deg_per_s:g}.json"
+                if p.exists():
+                    rates.append(json.loads(p.read_text()))
+                else:
+                    todo.append(cl.submit(_safe, rate_task, plan_d, t["W"], t["seed"], str(ld),
+                                          plan.rate_check_deg_per_s, pure=False,
+                                          key=f"rate-W{t['W']:g}"))
+        for r in _collect(cl, todo, "tasks", progress):
+            if not r.pop("ok"):
+                failed.append(r)
+            elif "run_id" in r:
+                shots.append(r)
+            else:
+                rates.append(r)
+    if not tilts:
+        raise RuntimeError(f"{out}: no layer could be prepared and tilted: "
+                           + "; ".join(f["error"] for f in failed))
+    files = write_campaign_files(out, plan, preset_name, tilts, shots)
+    impacts = [s for s in shots if s["speed_mps"] > 0]
+    controls = [s for s in shots if s["speed_mps"] == 0]
+    by_layer = {(t["W"], t["seed"]): t for t in tilts}
+    rate_rows = [{"W": r["W"], "seed": r["seed"], "rate_deg_per_s": r["rate_deg_per_s"],
+                  "theta_slip_deg": r["theta_slip_deg"] if r["slipped"] else None,
+                  "at_plan_rate_deg": by_layer[(r["W"], r["seed"])]["theta_slip_deg"]
+                  if by_layer[(r["W"], r["seed"])]["slipped"] else None} for r in rates]
+    summary = {
+        "preset": preset_name, "out": str(out), "smoke_test": plan.smoke_test,
+        "wall_s": time.perf_counter() - t0,
+        "theta_m": _theta_table(tilts),
+        "layers": [{k: t[k] for k in ("W", "seed", "slipped", "theta_slip_deg", "mode",
+                                      "bottom_over_top", "wall_s") if k in t}
+                   | {"packing_fraction": t["layer"]["packing_fraction"],
+                      "thickness_d": t["layer"]["thickness_d"],
+                      "grains": t["layer"]["grains"]} for t in tilts],
+        "shots": {"impacts": len(impacts),
+                  "collapse": sum(s["outcome"] == "collapse" for s in impacts),
+                  "crater": sum(s["outcome"] == "crater" for s in impacts)},
+        "controls": [{"run_id": s["run_id"], "W": s["W"], "theta_deg": s["theta_deg"],
+                      "outcome": s["outcome"], "mean_downslope_d": s["mean_downslope_d"],
+                      "noise_peak_mps2": s["alpha_peak_dem_mps2"]} for s in controls],
+        "rate_check": rate_rows,
+        "failed": [{k: f[k] for k in ("task", "error")} for f in failed],
+        "files": files,
+    }
+    atomic_json(out / "dem" / "summary.json", summary)
+    return summary
