@@ -119,8 +119,9 @@ def dask_client(scheduler: str | None = None, n_workers: int | None = None):
             client.close()
         return
     n = n_workers or available_cpus()
+    # the dashboard on a free port: two runs side by side do not fight over 8787 (and warn)
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=40)
+                           dashboard_address=":0", silence_logs=40)
     client = Client(cluster)
     try:
         yield client

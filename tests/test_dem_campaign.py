@@ -1,0 +1,125 @@
+"""The simulated campaign: its preset checks, its shot plan, and the quick preset end to end, read
+back by labkit exactly as a lab's campaign (through the files, with labkit's own CLI)."""
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dem.campaign import CampaignPlan, load_campaign_preset, plan_shots, run_campaign
+from dem.layer import lab_record, lab_time_scale
+from dem.scene import SceneError
+
+
+def test_presets_load_and_bad_keys_are_named(tmp_path):
+    for name in ("wet_quick", "wet"):
+        plan = load_campaign_preset(name)
+        assert isinstance(plan, CampaignPlan) and plan.shots_per_layer > 0
+    text = (Path(__file__).parents[1] / "dem" / "presets" / "wet_quick.toml").read_text()
+    p = tmp_path / "typo.toml"
+    p.write_text(text.replace("shots_per_layer", "shots_per_layr"))
+    with pytest.raises(SceneError, match="unknown key.*shots_per_layr"):
+        load_campaign_preset(p)
+    p.write_text(text.replace("length_d", "lenght_d"))
+    with pytest.raises(SceneError, match="layer: unknown key.*lenght_d"):
+        load_campaign_preset(p)
+    p.write_text(text.replace("shot_gap_deg = 2.0", "shot_gap_deg = 20.0"))
+    with pytest.raises(SceneError, match="shot_gap_deg < shot_span_deg"):
+        load_campaign_preset(p)
+
+
+def test_shot_plan_stays_below_each_layers_own_slip_angle(tmp_path):
+    plan = load_campaign_preset("wet")
+    cps = {f"{a:g}": f"at_{a:g}.npz" for a in np.arange(22.0, 76.0, 2.0)}
+    tilt = {"W": 0.0069, "seed": 1, "slipped": True, "theta_slip_deg": 75.3, "checkpoints": cps}
+    shots = plan_shots(plan, tilt, 2, tmp_path)
+    assert shots == plan_shots(plan, tilt, 2, tmp_path)  # seeded: a rerun plans the same
+    impacts = [s for s in shots if s["speed_mps"] > 0]
+    assert len(impacts) == plan.shots_per_layer
+    assert len(shots) - len(impacts) == plan.controls_per_layer
+    for s in shots:
+        assert 75.3 - plan.shot_span_deg <= s["theta_deg"] <= 75.3 - plan.shot_gap_deg
+        assert s["checkpoint"] == cps[f"{s['theta_deg']:g}"]
+        assert s["speed_mps"] <= plan.speed_max_mps
+    # the speed law: a gamma of mean 1.5 m/s, cv 0.37, redrawn above 3.5 m/s
+    from dem.campaign import _speeds
+
+    v = np.array(_speeds(np.random.default_rng(0), 4000, plan))
+    assert v.max() <= 3.5 and abs(v.mean() - 1.5) < 0.05 and abs(v.std() / v.mean() - 0.37) < 0.03
+    # a layer with no checkpoint in the window gets no shots (not shots above its angle)
+    tilt_low = dict(tilt, theta_slip_deg=23.0)
+    assert plan_shots(plan, tilt_low, 2, tmp_path) == []
+
+
+def test_lab_clock_scaling():
+    # the paper's time unit T = sqrt(D/g): a 30 mm DEM projectile's record runs sqrt(6/30) as
+    # long on the lab's clock; accelerations are unchanged
+    assert lab_time_scale(0.03) == pytest.approx(math.sqrt(0.2))
+    t = np.linspace(0, 0.01, 1001)
+    a = np.sin(2 * np.pi * 100 * t)
+    tl, al = lab_record(t, a, 0.03, rate_hz=5e4)
+    assert np.diff(tl) == pytest.approx(np.full(len(tl) - 1, 2e-5))
+    assert tl[-1] == pytest.approx(0.01 * math.sqrt(0.2), abs=2e-5)
+    assert np.max(np.abs(al)) == pytest.approx(1.0, rel=1e-3)
+
+
+@pytest.fixture(scope="module")
+def quick_campaign(tmp_path_factory):
+    out = tmp_path_factory.mktemp("campaign")
+    summary = run_campaign("wet_quick", out, n_workers=2, progress=False)
+    return out, summary
+
+
+def test_quick_campaign_is_read_by_labkit_like_a_lab_campaign(quick_campaign, tmp_path, capsys):
+    from labkit.cli import main as labkit_main
+
+    out, summary = quick_campaign
+    assert summary["failed"] == []
+    assert summary["theta_m"][0]["n"] == 1
+    plan = load_campaign_preset("wet_quick")
+    assert summary["shots"]["impacts"] == plan.shots_per_layer
+    # labkit's ingest accepts every shot the DEM wrote and rejects nothing
+    assert labkit_main(["ingest", str(out), "--out", str(tmp_path / "ing"), "--quiet"]) == 0
+    with open(tmp_path / "ing" / "manifest.csv") as fh:
+        manifest = list(csv.DictReader(fh))
+    assert not [r for r in manifest if r["status"] == "rejected"]
+    with open(tmp_path / "ing" / "shots.csv") as fh:
+        shots = {r["run_id"]: r for r in csv.DictReader(fh)}
+    assert len(shots) == plan.shots_per_layer
+    # labkit's alpha_peak, picked from the 50 kS/s record on the lab clock, is the DEM's own peak
+    # above its baseline: the record's resampling loses < 10 % of it
+    for run_id, r in shots.items():
+        meta = json.loads((out / "dem" / "shots" / f"{run_id}.json").read_text())
+        assert float(r["alpha_peak_mps2"]) == pytest.approx(meta["alpha_peak_dem_mps2"], rel=0.10)
+        assert r["outcome"] == meta["outcome"]
+        assert float(r["speed_mps"]) == pytest.approx(meta["speed_mps"], rel=1e-3)
+    # theta_m.csv carries the tilt test's slip angle
+    with open(out / "theta_m.csv") as fh:
+        tm = list(csv.DictReader(fh))
+    layer = summary["layers"][0]
+    assert float(tm[0]["theta_m_deg"]) == pytest.approx(layer["theta_slip_deg"], abs=1e-3)
+    # the control (no projectile) stays put: the layer stands at the angles the shots use
+    for c in summary["controls"]:
+        assert c["outcome"] == "crater" and abs(c["mean_downslope_d"]) < 0.05
+    # the report runs on it and says what k the shots give
+    assert labkit_main(["report", str(out), "--out", str(tmp_path / "rep"), "--quiet"]) == 0
+    assert (tmp_path / "rep" / "index.html").exists()
+
+
+def test_quick_campaign_resumes_without_rerunning_from_the_cli(quick_campaign, capsys):
+    from dem.cli import main as dem_main
+
+    out, first = quick_campaign
+    runs = (out / "runs.csv").read_text()
+    assert dem_main(["campaign", "--preset", "wet_quick", "--out", str(out), "--workers", "1",
+                     "--quiet"]) == 0
+    printed = capsys.readouterr()
+    assert "W = 0.0069:" in printed.out and "labkit ingest" in printed.out
+    assert "smoke-test preset" in printed.err
+    again = json.loads((out / "dem" / "summary.json").read_text())
+    assert (out / "runs.csv").read_text() == runs
+    assert again["theta_m"] == first["theta_m"]
+    assert again["wall_s"] < first["wall_s"]
