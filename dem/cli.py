@@ -42,7 +42,15 @@ def _parser():
     w.add_argument("--out", type=Path, required=True, help="campaign folder (resumable)")
     w.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
     w.add_argument("--workers", type=int, default=None, help="local workers (default: cores)")
+    w.add_argument("--report", type=Path, default=None,
+                   help="the DEM side's report folder (default OUT/report)")
     w.add_argument("--quiet", action="store_true")
+    cr = sub.add_parser("campaign-report", help="rebuild a campaign's DEM report, with labkit's "
+                        "k from the shots when given labkit's report folder")
+    cr.add_argument("campaign", type=Path)
+    cr.add_argument("--out", type=Path, required=True)
+    cr.add_argument("--labkit", type=Path, default=None,
+                    help="folder of `labkit report CAMPAIGN` (its k.json)")
     f = sub.add_parser("fit", help="refit the stored impacts of a run folder")
     f.add_argument("run_dir", type=Path)
     f.add_argument("--out", type=Path, required=True, help="attenuation.json to write")
@@ -135,10 +143,17 @@ def main(argv=None) -> int:
             return 1 if failed else 0
         if a.cmd == "campaign":
             from .campaign import run_campaign
+            from .campaign_report import write_campaign_report
 
             summary = run_campaign(a.preset, a.out, a.scheduler, a.workers, not a.quiet)
             _print_campaign(summary)
+            print(f"report: {write_campaign_report(a.out, a.report or a.out / 'report')}")
             return 1 if summary["failed"] else 0
+        if a.cmd == "campaign-report":
+            from .campaign_report import write_campaign_report
+
+            print(f"report: {write_campaign_report(a.campaign, a.out, a.labkit)}")
+            return 0
         if a.cmd == "fit":
             from .reproduce import refit
 

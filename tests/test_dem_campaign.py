@@ -106,16 +106,24 @@ def test_quick_campaign_is_read_by_labkit_like_a_lab_campaign(quick_campaign, tm
         assert c["outcome"] == "crater" and abs(c["mean_downslope_d"]) < 0.05
     # the report runs on it and says what k the shots give
     assert labkit_main(["report", str(out), "--out", str(tmp_path / "rep"), "--quiet"]) == 0
-    assert (tmp_path / "rep" / "index.html").exists()
+    k = json.loads((tmp_path / "rep" / "k.json").read_text())["k_shots"]
+    assert k["n"] == plan.shots_per_layer
+    # the DEM side's page reads labkit's k from its file
+    from dem.cli import main as dem_main
+
+    assert dem_main(["campaign-report", str(out), "--out", str(tmp_path / "drep"), "--labkit",
+                     str(tmp_path / "rep")]) == 0
+    page = (tmp_path / "drep" / "index.html").read_text()
+    assert "labkit's reading of this campaign" in page and f"{k['k_low']:.3g}" in page
 
 
-def test_quick_campaign_resumes_without_rerunning_from_the_cli(quick_campaign, capsys):
+def test_quick_campaign_resumes_without_rerunning_from_the_cli(quick_campaign, capsys, tmp_path):
     from dem.cli import main as dem_main
 
     out, first = quick_campaign
     runs = (out / "runs.csv").read_text()
     assert dem_main(["campaign", "--preset", "wet_quick", "--out", str(out), "--workers", "1",
-                     "--quiet"]) == 0
+                     "--quiet", "--report", str(tmp_path / "drep")]) == 0
     printed = capsys.readouterr()
     assert "W = 0.0069:" in printed.out and "labkit ingest" in printed.out
     assert "smoke-test preset" in printed.err
@@ -123,3 +131,5 @@ def test_quick_campaign_resumes_without_rerunning_from_the_cli(quick_campaign, c
     assert (out / "runs.csv").read_text() == runs
     assert again["theta_m"] == first["theta_m"]
     assert again["wall_s"] < first["wall_s"]
+    page = (tmp_path / "drep" / "index.html").read_text()
+    assert "theta_m: the tilt tests" in page and "Smoke-test preset" in page
