@@ -51,8 +51,10 @@ __all__ = ["LayerSpec", "pour_doc", "layer_doc", "prepare_layer", "tilt_test", "
 #: The lab layer's thickness in grains (Z / d_g = 28 mm / 0.4 mm) and its projectile (6 mm).
 LAB_LAYER_GRAINS = 70.0
 LAB_PROJECTILE_D_M = 6e-3
-#: Packing fraction of a dry-poured layer, to size the grain count [-].
-POURED_PHI = 0.58
+#: Packing fraction of the poured, wetted layer, to size the grain count [-] (measured: 0.499 -
+#: 0.509 for the default layer, seeds 1 and 2; the layer's thickness then comes out at its
+#: nominal value, plus ~0.3 d of surface roughness in the 98 % quantile of the grains' tops).
+POURED_PHI = 0.505
 
 
 @dataclass(frozen=True)
