@@ -184,6 +184,9 @@ def analyse_ingest(ing: IngestResult, *, law: AttenuationLaw | None = None,
                            (usable["outcome"] == "collapse").to_numpy(), tm,
                            setup.gravity_mps2, theta_m_err_deg=tm_err)
     notes.append(f"k from the shots uses {len(usable)} of the {len(shots)} shots.")
+    ext = law.extrapolation_note(k_lin.z_tilde)
+    if ext:
+        notes.append(ext + ".")
     if (ing.theta_m["W"] == 0).any() or (shots["W"] == 0).any():
         notes.append("W = 0 (dry): a dry pile flows at its surface when tilted past its "
                      "angle of repose instead of slipping as a block, so the block model and "

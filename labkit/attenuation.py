@@ -91,14 +91,30 @@ class AttenuationLaw:
     @classmethod
     def from_errors(cls, beta0: float, beta0_err: float, gamma2: float, gamma2_err: float,
                     alpha0: float = np.nan, alpha0_err: float = 0.0, gamma1: float = np.nan,
-                    gamma1_err: float = 0.0, source: str = "command line") -> AttenuationLaw:
+                    gamma1_err: float = 0.0, source: str = "command line",
+                    meta: dict | None = None) -> AttenuationLaw:
         """A law with independent 1-sigma errors (no correlations)."""
         for name, v in (("beta0_err", beta0_err), ("gamma2_err", gamma2_err),
                         ("alpha0_err", alpha0_err), ("gamma1_err", gamma1_err)):
             if not v >= 0:
                 raise ValueError(f"{name}: expected >= 0, got {v}")
         cov = np.diag(np.array([alpha0_err, gamma1_err, beta0_err, gamma2_err]) ** 2)
-        return cls(alpha0, gamma1, beta0, gamma2, cov, source)
+        return cls(alpha0, gamma1, beta0, gamma2, cov, source, dict(meta or {}))
+
+    def z_fit_range(self) -> tuple[float, float] | None:
+        """The depths z~ = z / d_g the law was fitted over, when its provenance says."""
+        zr = (self.meta.get("fit_ranges") or {}).get("z_tilde")
+        return (float(zr[0]), float(zr[1])) if zr else None
+
+    def extrapolation_note(self, z_tilde: float) -> str | None:
+        """A sentence when ``z_tilde`` lies outside the depths the law was fitted over."""
+        zr = self.z_fit_range()
+        if zr is None or zr[0] <= z_tilde <= zr[1]:
+            return None
+        paper = ("as the paper does for its lab layer" if abs(z_tilde - 70.0) < 1.0 else
+                 "the paper applies it at its lab layer's Z/d_g = 70, beyond that range too")
+        return (f"k from the attenuation law extrapolates it: the law was fitted over "
+                f"{zr[0]:g} < z~ < {zr[1]:g} and this layer has Z/d_g = {z_tilde:.3g} ({paper})")
 
     def beta(self, z_tilde):
         """beta(z~) = beta0 z~^-gamma2 [-] (paper, Eq. beta(Z))."""
@@ -196,4 +212,5 @@ def _num(x):
 #: beta0 = 0.33 +/- 0.05, gamma2 = 1.36 +/- 0.05; the paper gives no correlations.
 PAPER_ATTENUATION = AttenuationLaw.from_errors(
     beta0=0.33, beta0_err=0.05, gamma2=1.36, gamma2_err=0.05, alpha0=4.2e2, alpha0_err=2.3e2,
-    gamma1=2.73, gamma1_err=0.20, source="Takizawa et al., DEM fit (V = 40 m/s, 10 < z~ < 20)")
+    gamma1=2.73, gamma1_err=0.20, source="Takizawa et al., DEM fit (V = 40 m/s, 10 < z~ < 20)",
+    meta={"fit_ranges": {"z_tilde": [10.0, 20.0]}})

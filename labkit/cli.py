@@ -436,6 +436,9 @@ def _cmd_k(a) -> int:
               f"{law.stderr['beta0']:.2g}, gamma2 = {law.gamma2:.4g} +/- "
               f"{law.stderr['gamma2']:.2g})")
         print(f"  Z/d_g = {est.z_tilde:.4g}, beta = {est.beta:.4g}, base: {est.base}")
+        ext = law.extrapolation_note(est.z_tilde)
+        if ext:
+            print(f"  note: {ext}")
         names = {"thickness_m": "Z", "grain_m": "d_g"}
         print("  error budget (share of var k): " + ", ".join(
             f"{names.get(n, n)} {v:.1%}" for n, v in est.budget.items()))

@@ -83,6 +83,16 @@ def test_k_without_parameters_uses_the_papers_law(capsys):
     assert main(["k"]) == 0
     out = capsys.readouterr().out
     assert out.startswith("k = 0.03393 +/- 0.00885") and "Takizawa" in out
+    # the paper fitted its law over 10 < z~ < 20 and applies it at Z/d_g = 70: said, not hidden
+    assert "extrapolates it: the law was fitted over 10 < z~ < 20" in out
+    assert "as the paper does for its lab layer" in out
+
+
+def test_k_inside_the_laws_fit_range_has_no_extrapolation_note(capsys):
+    assert main(["k", "--thickness-mm", "6", "--grain-mm", "0.4"]) == 0  # Z/d_g = 15
+    assert "extrapolates" not in capsys.readouterr().out
+    assert main(["k", "--thickness-mm", "2.9", "--grain-mm", "0.4"]) == 0  # Z/d_g = 7.25
+    assert "this layer has Z/d_g = 7.25 (the paper applies it" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize("args,msg", [
