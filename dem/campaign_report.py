@@ -58,7 +58,7 @@ def _img(path: Path, caption: str) -> str:
 def _table(rows: list[dict]) -> str:
     if not rows:
         return "<p>(none)</p>"
-    cols = list(rows[0])
+    cols = list(dict.fromkeys(c for r in rows for c in r))
     head = "".join(f"<th>{html.escape(c)}</th>" for c in cols)
 
     def cell(v):
@@ -66,7 +66,7 @@ def _table(rows: list[dict]) -> str:
             return "" if math.isnan(v) else f"{v:.4g}"
         return html.escape("" if v is None else str(v))
 
-    body = "".join("<tr>" + "".join(f"<td>{cell(r[c])}</td>" for c in cols) + "</tr>"
+    body = "".join("<tr>" + "".join(f"<td>{cell(r.get(c))}</td>" for c in cols) + "</tr>"
                    for r in rows)
     return f"<table><tr>{head}</tr>{body}</table>"
 
@@ -120,8 +120,8 @@ def _fig_tilt(tilts, out: Path) -> Path:
                 label=f"W = {m['W']:g}, seed {m['seed']}")
     slip = tilts[0][0].get("slip_displacement_d", 0.5) if tilts else 0.5
     ax.axhline(slip, color="k", ls=":", lw=0.8, label="slip threshold")
-    ax.set(xlabel=r"$\theta$ [deg]", ylabel="mean downslope displacement [d]",
-           yscale="symlog", ylim=(-0.01, 3))
+    ax.set_yscale("symlog", linthresh=1e-3)
+    ax.set(xlabel=r"$\theta$ [deg]", ylabel="mean downslope displacement [d]", ylim=(0, 1))
     ax.legend(fontsize=6, ncol=2)
     return _save(fig, out / "tilt_displacement")
 
