@@ -197,6 +197,27 @@ def _fig_records(campaign: Path, shots, out: Path) -> Path | None:
     return _save(fig, out / "records")
 
 
+def k_scan(impacts, slip_of, g: float = G, k_grid=None) -> dict:
+    """The block model's k by counting: for each k on a grid, the shots whose outcome the
+    boundary alpha_peak = (g/k) sin(theta_m - theta) / sin(theta_m) (paper, block model)
+    misclassifies, with theta_m = ``slip_of(shot)``; the k range with the fewest. A cross-check
+    of labkit's likelihood fit that needs no scatter model (and can use each layer's own slip
+    angle, which a lab does not know)."""
+    k = np.logspace(-3, 0, 601) if k_grid is None else np.asarray(k_grid)
+    rows = [(s["alpha_peak_dem_mps2"], s["theta_deg"], slip_of(s), s["outcome"] == "collapse")
+            for s in impacts if slip_of(s) is not None]
+    if not rows:
+        return {"n": 0}
+    a, th, tm, col = (np.array(v, dtype=float) for v in zip(*rows, strict=True))
+    margin = g * np.sin(np.radians(tm - th)) / np.sin(np.radians(tm))  # = k alpha at the edge
+    pred = (k[:, None] * a[None, :] > margin[None, :])
+    wrong = (pred != col.astype(bool)[None, :]).sum(axis=1)
+    best = wrong == wrong.min()
+    return {"n": len(rows), "n_collapse": int(col.sum()), "misclassified": int(wrong.min()),
+            "k_low": float(k[best].min()), "k_high": float(k[best].max()),
+            "k_mid": float(np.sqrt(k[best].min() * k[best].max()))}
+
+
 def write_campaign_report(campaign_dir, report_dir, labkit_report=None) -> Path:
     """Figures and ``index.html`` for a campaign folder written by :func:`dem.campaign
     .run_campaign`; ``labkit_report``: the folder of ``labkit report`` on it (for its k)."""
@@ -230,6 +251,14 @@ def write_campaign_report(campaign_dir, report_dir, labkit_report=None) -> Path:
                   f"{ka.get('z_tilde', float('nan')):.3g}, base {html.escape(str(ka.get('base')))})"
                   f": {ka.get('k', float('nan')):.3g} &plusmn; {ka.get('k_err', float('nan')):.2g}"
                   "</p>")
+    wet_imp = [s for s in impacts if s["W"] > 0]
+    mean_slip = {r["W"]: r["theta_m_mean_deg"] for r in summary["theta_m"]}
+    scans = [dict(theta_m="each layer's own slip angle (DEM only)",
+                  **k_scan(wet_imp, lambda s: layer_slip.get((s["W"], s["seed"])))),
+             dict(theta_m="the mean slip angle of the shot's W (what a lab has)",
+                  **k_scan(wet_imp, lambda s: mean_slip.get(s["W"])))]
+    if k_shots is None and scans[0].get("n"):
+        k_shots = scans[0]["k_mid"]
     figs = [(_fig_theta(summary, tilts, out),
              "theta_m(W): each layer's slip angle in its tilt test (filled), the rate check "
              "(open), the paper's dry angle and plateau."),
@@ -243,7 +272,8 @@ def write_campaign_report(campaign_dir, report_dir, labkit_report=None) -> Path:
     figs.append((_fig_shots(impacts, layer_slip, k_shots, out),
                  "Each impact's peak base acceleration (DEM, above its baseline) against its "
                  "layer's slip angle minus its angle; the block model's boundary for k = 1 and "
-                 "for labkit's k from these shots (at the wet layers' mean slip angle)."))
+                 "for labkit's k from these shots (else the counting k with each layer's own "
+                 "slip angle), drawn at the wet layers' mean slip angle."))
     f = _fig_records(campaign, impacts, out)
     if f:
         figs.append((f, "Base records of the fastest crater and the fastest collapse."))
@@ -297,6 +327,9 @@ unchanged.</p>
 {_table(summary["layers"])}
 <h2>Impacts</h2>
 {k_text}
+<p>The block model's k by counting (wet shots; the k range whose boundary misclassifies the
+fewest outcomes; no scatter model):</p>
+{_table(scans)}
 {_table(per_w)}
 <p>Controls (the layer held at the angle, no projectile; the largest excursion of the base record
 above its baseline is the record's noise):</p>

@@ -16,8 +16,11 @@ The set-up (what the lab does, at DEM scale; see :class:`LayerSpec` for every nu
 - the Bond number: the lab's grains give Bo = F_cap / (m g) = 110, but a cohesive slab's
   angle is set by its cohesion against its own weight, c / (rho g h) ~ Bo d / h (Mohr-Coulomb):
   a 6 d layer with Bo = 110 is 12x stronger than the lab's 70-grain layer and hangs on its base
-  at 89 deg. ``bond = "slab"`` (the presets) keeps the lab's Bo d / h: Bo = 110 x (h/d) / 70;
-  ``bond = "grain"`` keeps Bo = 110; a number sets it.
+  at 89 deg. ``bond = "slab"`` (the default) keeps the lab's Bo d / h: Bo = 110 x (h/d) / 70
+  = 9.4 for 6 d, which gives theta_m = 84 deg at W = 0.0069 (measured), above the lab's 68.4:
+  the slab rule is right to ~30 % in cohesion, and near 90 deg the angle is steep in it.
+  ``bond = "grain"`` keeps Bo = 110; a number sets it (the ``wet`` campaign preset: 6.7,
+  calibrated on the lab's plateau angle).
 
 Time and acceleration: the DEM's own (g = 9.80665 m/s2 in both, so the block model compares
 like with like); the accelerometer's record is written on the lab's clock, t_lab = t_dem
