@@ -237,8 +237,13 @@ def write_campaign_report(campaign_dir, report_dir, labkit_report=None) -> Path:
         ks = kj.get("k_shots") or {}
         ka = (kj.get("k_attenuation") or {}).get("linear") or {}
         k_shots = ks.get("k") or ks.get("k_median")
+        def bound(v, none):
+            return none if v is None else f"{v:.3g}"
+
+        # one outcome class only: labkit gives a one-sided interval (k_high or k_low None)
         k_said = (f"{'k = ' if ks.get('k') else 'median k = '}{k_shots:.3g} (68 %: "
-                  f"{ks['k_low']:.3g} to {ks['k_high']:.3g}), from {ks.get('n')} shots; "
+                  f"{bound(ks.get('k_low'), 'no lower bound')} to "
+                  f"{bound(ks.get('k_high'), 'no upper bound')}), from {ks.get('n')} shots; "
                   f"{ks.get('message', '')}" if k_shots else str(ks.get("message", ks)))
         rel = Path(labkit_report).resolve()
         try:
