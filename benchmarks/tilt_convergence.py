@@ -3,7 +3,8 @@ time step, with the wall time of each test (accuracy against run time).
 
 The quasi-static limit is what the lab measures (it tilts slowly); a DEM tilt is a ramp of
 gravity's direction at a rate, and a faster ramp overshoots. The layer: dem.layer.LayerSpec's
-default (16 x 12 x 6 grains, W = 0.0069, seed 1), prepared once; each test starts from it at
+default (16 x 12 grains, 6.4 thick, W = 0.0069, seed 1; Bond number
+6.7, the ``wet`` campaign preset's), prepared once; each test starts from it at
 ``--start`` deg. Tests run as separate processes, ``--jobs`` at a time (2: both cores of the
 machine this ran on busy, as a campaign keeps them).
 
@@ -31,15 +32,15 @@ def _one(job):
     from dem.layer import LayerSpec, prepare_layer, tilt_test
 
     numba.set_num_threads(1)
-    W, seed, rate, dtf, start, work = job
-    spec = LayerSpec(W=W, seed=seed, dt_fraction=dtf)
-    layer = Path(work) / f"layer_dt{dtf:g}.npz"
+    W, seed, rate, dtf, start, work, bond, prep_dt = job
+    spec = LayerSpec(W=W, seed=seed, dt_fraction=prep_dt, bond=bond)
+    layer = Path(work) / f"layer_dt{prep_dt:g}.npz"
     if not layer.exists():
         prepare_layer(spec, layer, threads=1)
     t0 = time.perf_counter()
-    meta = tilt_test(spec, layer, Path(work) / f"tilt_r{rate:g}_dt{dtf:g}.npz", rate, start,
-                     threads=1)
-    return {"rate_deg_per_s": rate, "dt_fraction": dtf,
+    meta = tilt_test(spec, layer, Path(work) / f"tilt_r{rate:g}_dt{dtf:g}_L{prep_dt:g}.npz",
+                     rate, start, threads=1, dt_fraction=dtf)
+    return {"rate_deg_per_s": rate, "dt_fraction": dtf, "layer_dt_fraction": prep_dt,
             "slipped": meta["slipped"], "theta_slip_deg": meta["theta_slip_deg"],
             "mode": meta["mode"], "wall_s": time.perf_counter() - t0}
 
@@ -53,20 +54,28 @@ def main(argv=None):
     ap.add_argument("--base-dt", type=float, default=0.05, help="dt fraction of the rate series")
     ap.add_argument("--base-rate", type=float, default=10.0, help="rate of the dt series")
     ap.add_argument("--start", type=float, default=50.0)
+    ap.add_argument("--bond", default="6.7",
+                    help="Bond number, or 'slab' (default: the wet campaign preset's 6.7)")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--work", type=Path, default=Path("/tmp/tilt_convergence"))
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "benchmarks")
     a = ap.parse_args(argv)
     from benchmarks.startup import cpu_model
+    from dem.layer import LayerSpec
 
     a.work.mkdir(parents=True, exist_ok=True)
+    bond = a.bond if a.bond in ("slab", "grain") else float(a.bond)
     rates = [float(x) for x in a.rates.split(",")]
     dts = [float(x) for x in a.dts.split(",")]
-    jobs = [(a.W, a.seed, r, a.base_dt, a.start, str(a.work)) for r in rates]
-    jobs += [(a.W, a.seed, a.base_rate, d, a.start, str(a.work)) for d in dts if d != a.base_dt]
+    # the rate series on one layer; the dt series twice: on that same layer (the integration
+    # error alone) and on a layer prepared with that dt (another packing: a realisation)
+    jobs = [(a.W, a.seed, r, a.base_dt, a.start, str(a.work), bond, a.base_dt) for r in rates]
+    jobs += [(a.W, a.seed, a.base_rate, d, a.start, str(a.work), bond, p) for d in dts
+             if d != a.base_dt for p in (a.base_dt, d)]
     # the layers first (one per dt), so that parallel tests do not prepare the same one twice
     with ProcessPoolExecutor(a.jobs) as ex:
-        list(ex.map(_prep, [(a.W, a.seed, d, str(a.work)) for d in sorted(set(dts + [a.base_dt]))]))
+        list(ex.map(_prep, [(a.W, a.seed, d, str(a.work), bond)
+                            for d in sorted(set(dts + [a.base_dt]))]))
         rows = list(ex.map(_one, jobs))
     slowest = min(rates)
     ref = next(r["theta_slip_deg"] for r in rows
@@ -74,14 +83,17 @@ def main(argv=None):
     for r in rows:
         r["minus_slowest_deg"] = r["theta_slip_deg"] - ref
     out = {"cpu": cpu_model(), "jobs": a.jobs, "W": a.W, "seed": a.seed, "start_deg": a.start,
-           "layer": "dem.layer.LayerSpec default (16 x 12 x 6 d, d = 10 mm)", "rows": rows,
-           "note": "each layer is prepared with its own dt (its packing differs slightly); the "
-                   "rate series shares one layer"}
+           "bond_number": LayerSpec(W=a.W, bond=bond).bond_number,
+           "layer": "dem.layer.LayerSpec default (16 x 12 x 6.4 d, d = 10 mm)", "rows": rows,
+           "note": "the rate series shares one layer (prepared with the base dt); the dt series "
+                   "runs on that layer and on a layer prepared with its own dt (another "
+                   "packing: the difference is a realisation's, not the integrator's)"}
     print(f"{'rate [deg/s]':>12} {'dt frac':>8} {'theta_slip':>10} {'- slowest':>9} "
-          f"{'mode':>8} {'wall [s]':>8}")
+          f"{'mode':>8} {'wall [s]':>8}  layer prepared with")
     for r in rows:
         print(f"{r['rate_deg_per_s']:12g} {r['dt_fraction']:8g} {r['theta_slip_deg']:10.2f} "
-              f"{r['minus_slowest_deg']:9.2f} {r['mode']:>8} {r['wall_s']:8.1f}")
+              f"{r['minus_slowest_deg']:9.2f} {r['mode']:>8} {r['wall_s']:8.1f}  "
+              f"dt {r['layer_dt_fraction']:g} t_c")
     print(f"CPU: {out['cpu']}, {a.jobs} tests at a time")
     a.out.mkdir(parents=True, exist_ok=True)
     from labkit.atomic import atomic_write_text
@@ -96,10 +108,10 @@ def _prep(job):
     from dem.layer import LayerSpec, prepare_layer
 
     numba.set_num_threads(1)
-    W, seed, dtf, work = job
+    W, seed, dtf, work, bond = job
     layer = Path(work) / f"layer_dt{dtf:g}.npz"
     if not layer.exists():
-        prepare_layer(LayerSpec(W=W, seed=seed, dt_fraction=dtf), layer, threads=1)
+        prepare_layer(LayerSpec(W=W, seed=seed, dt_fraction=dtf, bond=bond), layer, threads=1)
 
 
 def _plot(rows, base_dt, path):
@@ -116,11 +128,14 @@ def _plot(rows, base_dt, path):
     for r in rs:
         ax.annotate(f"{r['rate_deg_per_s']:g} deg/s", (r["wall_s"], r["theta_slip_deg"]),
                     fontsize=7, xytext=(4, 4), textcoords="offset points")
-    ax.plot([r["wall_s"] for r in ds], [r["theta_slip_deg"] for r in ds], "s",
-            label="other dt (layer prepared with it)")
-    for r in ds:
-        ax.annotate(f"dt {r['dt_fraction']:g} t_c", (r["wall_s"], r["theta_slip_deg"]),
-                    fontsize=7, xytext=(4, -10), textcoords="offset points")
+    same = [r for r in ds if r["layer_dt_fraction"] == base_dt]
+    own = [r for r in ds if r not in same]
+    for sel, mk, lab in ((same, "s", "other dt, the same layer"),
+                         (own, "^", "other dt, a layer prepared with it")):
+        ax.plot([r["wall_s"] for r in sel], [r["theta_slip_deg"] for r in sel], mk, label=lab)
+        for r in sel:
+            ax.annotate(f"dt {r['dt_fraction']:g} t_c", (r["wall_s"], r["theta_slip_deg"]),
+                        fontsize=7, xytext=(4, -10), textcoords="offset points")
     ax.set(xscale="log", xlabel="wall time of the tilt test [s]",
            ylabel=r"slip angle $\theta_m$ [deg]")
     ax.legend(fontsize=7)

@@ -238,14 +238,18 @@ def _load(spec: LayerSpec, layer_path, theta_deg: float, threads=None) -> Simula
 
 def tilt_test(spec: LayerSpec, layer_path, out_path, rate_deg_per_s: float = 10.0,
               start_deg: float = 10.0, max_deg: float = 89.0, save_at_deg=(),
-              checkpoint_dir=None, threads=None) -> dict:
+              checkpoint_dir=None, threads=None, dt_fraction: float | None = None) -> dict:
     """The tilt test on a prepared layer: theta_m is the angle where the layer slips (dem.stages
     .run_tilt: its mean downslope displacement passes 0.5 d). Writes the traces and the
     grains' positions at the start and at the slip (for pictures) to ``out_path``; with
     ``save_at_deg``, checkpoints of the layer as the tilt passes those angles
     (``checkpoint_dir/at_DEG.npz``: the shots start from them, on the layer's quasi-static way
-    up, not from a sudden tilt, which fails a layer well below the angle of a slow tilt)."""
+    up, not from a sudden tilt, which fails a layer well below the angle of a slow tilt).
+    ``dt_fraction`` [t_c]: integrate with this time step instead of the layer's own (the same
+    packing at another dt: benchmarks/tilt_convergence.py)."""
     sim = _load(spec, layer_path, start_deg, threads)
+    if dt_fraction is not None:
+        sim.dt *= dt_fraction / spec.dt_fraction
     s = sim.state
     x_start = s.x[np.argsort(s.ids)].copy()
     saved = {}
