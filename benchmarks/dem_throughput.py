@@ -25,6 +25,7 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import sys
 import tempfile
 from pathlib import Path
 
@@ -37,6 +38,7 @@ from dem.reproduce import load_preset, prepare_bed
 from dem.scene import ImpactStage, parse_scene
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
 D = 0.01
 
 #: LAMMPS (22 Jul 2025, gran/hooke, same scene) on "this kind of machine", from
@@ -239,8 +241,10 @@ def main(argv=None):
         r["lammps_reference_per_s"] = ref
         if ref:
             r["ratio_to_lammps_reference_mid"] = r["particle_steps_per_s"] / (0.5 * sum(ref))
+    from benchmarks.startup import cpu_model
+
     out = {"dem": __version__, "numba": numba.__version__, "python": platform.python_version(),
-           "machine": platform.machine(), "cores": numba.config.NUMBA_NUM_THREADS,
+           "machine": platform.machine(), "cpu": cpu_model(), "cores": numba.config.NUMBA_NUM_THREADS,
            "dt_s": 3e-7, "warmup_steps": WARMUP, "repeats": a.repeats, "rows": rows,
            "lammps_rows": lmp_rows, "window_steps": a.window_steps, "window_rows": win_rows,
            "window_lammps_rows": win_lmp,
