@@ -157,6 +157,10 @@ class Simulation:
         # frictionless, no cohesion: the pair forces, the walls and the second half-kick run
         # as one parallel region (_pair_forces_half with finish; same arithmetic, same bits)
         self.fused = self.half and not self.friction and not self.cohesion
+        # friction and bridges on the half list: the bridges in the friction pass (one
+        # traversal of the list instead of two; _half_rows_friction)
+        self.bridged = (self.half and self.friction and self.cohesion
+                        and scene.cohesion.rupture_distance_m > 0.0)
         self._alloc(x_ref)
 
     # -- arrays --------------------------------------------------------------------------
@@ -200,7 +204,8 @@ class Simulation:
         if self.n_walls:
             plan.append("_wall_forces_friction" if self.friction else "_wall_forces_frictionless")
         if self.cohesion:
-            plan.append("_capillary_forces_half" if self.half else "_capillary_forces")
+            if not self.bridged:
+                plan.append("_capillary_forces_half" if self.half else "_capillary_forces")
             if self.scene.cohesion.walls and self.n_walls:
                 plan.append("_capillary_walls")
         if self.friction:
@@ -210,6 +215,9 @@ class Simulation:
                "gravity": bool(np.any(self.g)), "probes": sorted(self.scene.probes)}
         if self.fused:
             out["fused"] = "_pair_forces_half also runs the walls and the second kick, in one pass"
+        if self.bridged:
+            out["fused"] = ("_pair_forces_half_friction also computes the liquid bridges between "
+                            "particles, in one pass")
         return out
 
     def rebuild(self, at=None):
@@ -392,14 +400,18 @@ class Simulation:
 
     def compute_forces(self):
         s = self.state
+        c = self.scene.cohesion
         if self.friction:
             fr = self.scene.friction
             if self.half:
+                bridge = ((c.rupture_distance_m, c.surface_tension_Npm
+                           * math.cos(c.contact_angle_rad), c.bridge_volume_m3)
+                          if self.bridged else (0.0, 0.0, 0.0))
                 K._pair_forces_half_friction(
                     s.x, s.v, s.w, s.r, self.inv2r, self.hstart, self.hnbr, self.damp, self.reff,
                     self.law, self.kn, self.estar, fr.tangential_stiffness_ratio, fr.mu_pp,
                     self.dt, self.chunk, self._half_groups(), self.hcap, self.hist_h,
-                    self.hvalid, self.f, self.tq, self.maxov)
+                    self.hvalid, self.f, self.tq, self.maxov, *bridge)
             else:
                 K._pair_forces_friction(s.x, s.v, s.w, s.r, s.m, self.start, self.nbr,
                                         self.law, self.kn, self.ce, self.estar, self.de,
@@ -422,8 +434,9 @@ class Simulation:
                                             self.radii, self.law, self.kn, self.ce, self.estar,
                                             self.de, self.f, self.maxov)
         if self.cohesion:
-            c = self.scene.cohesion
-            if self.half:
+            if self.bridged:
+                pass  # between particles: in _pair_forces_half_friction
+            elif self.half:
                 K._capillary_forces_half(s.x, s.r, self.hstart, self.hnbr, c.surface_tension_Npm,
                                          math.cos(c.contact_angle_rad), c.bridge_volume_m3,
                                          c.rupture_distance_m, self.chunk, self._half_groups(),

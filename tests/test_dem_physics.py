@@ -171,12 +171,15 @@ def test_cell_list_forces_equal_brute_force(rng, law, reorder):
     np.testing.assert_allclose(sim.f, ref[sim.perm], rtol=1e-10, atol=1e-9 * np.abs(ref).max())
 
 
+@pytest.mark.parametrize("wet", [False, True], ids=["dry", "wet"])
 @pytest.mark.parametrize("law", ["hooke", "hertz"])
-def test_half_list_friction_follows_the_full_list(rng, law):
+def test_half_list_friction_follows_the_full_list(rng, law, wet):
     """The half-list friction kernel (each pair once, springs on one side) against the
     full-list one (each pair from both sides), over 300 steps of a polydisperse, spinning
     packing on a floor: forces, torques and springs agree to rounding. The springs survive
-    several rebuilds (with reordering) on the half list's side."""
+    several rebuilds (with reordering) on the half list's side. Wet: the half list computes
+    the liquid bridges in the friction pass, the full list in its own capillary kernel (the
+    bridges reach 0.14 d, so many pairs are bridged without touching)."""
     n = 300
     g = np.stack(np.meshgrid(*[np.arange(7)] * 3, indexing="ij"), -1).reshape(-1, 3)[:n]
     x = (g + 0.5) * D + rng.uniform(-0.02, 0.02, (n, 3)) * D
@@ -185,8 +188,10 @@ def test_half_list_friction_follows_the_full_list(rng, law):
     v = rng.normal(0, 0.5, (n, 3))
     w = rng.normal(0, 100.0, (n, 3))
     plane = {"type": "plane", "point_m": [0, 0, 0], "normal": [0, 0, 1]}
+    coh = ({"surface_tension_Npm": 0.072, "contact_angle_deg": 10.0, "bridge_volume_m3": 2e-9}
+           if wet else None)
     sc = scene(law=law, e=0.8, dtf=0.02, walls=[plane], g=(0, 0, -9.81),
-               friction={"mu_pp": 0.5, "mu_pw": 0.5})
+               friction={"mu_pp": 0.5, "mu_pw": 0.5}, cohesion=coh)
     sims = []
     for reorder in (True, False):
         st = State.new(x.copy(), r, m, v=v.copy())
@@ -195,6 +200,9 @@ def test_half_list_friction_follows_the_full_list(rng, law):
     half, full = sims
     assert half.effects_plan()["kernels"][3] == "_pair_forces_half_friction"
     assert full.effects_plan()["kernels"][3] == "_pair_forces_friction"
+    assert ("_capillary_forces" in full.effects_plan()["kernels"]) == wet
+    assert "_capillary_forces_half" not in half.effects_plan()["kernels"]
+    assert ("fused" in half.effects_plan()) == wet
     for sim in sims:
         sim.run(300)
     assert half.n_rebuilds > 2

@@ -12,18 +12,24 @@ from numba import njit, prange
 
 from ..config import NJIT, NJIT_PARALLEL
 from .cells import _U, _geo_normal, _pair_geometry
-from .laws import _half_normal, _normal_force, _normal_stiffness, _tangential
+from .laws import _capillary_pair, _half_normal, _normal_force, _normal_stiffness, _tangential
 
 
 @njit(**NJIT)
 def _half_rows_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar, kt_ratio,
-                        mu, dt, hist, valid, f, tq, maxov, i0, i1, buf, geo):
+                        mu, dt, hist, valid, f, tq, maxov, i0, i1, buf, geo, rupture, gc,
+                        volume):
     """Rows i0..i1-1 of the half list with Cundall-Strack friction (the pair terms of
     _pair_forces_friction, computed once: j gets -F and the torque l_j (n x F_t), n from i to
     j). hist: (Mh, 3), i relative to j, holds an entry's spring where valid[p] (uint8) is 1;
     an entry out of contact becomes invalid (its spring is zero), so that the springs of the
     many entries out of contact are neither read nor written (a reset pass over all of them
-    cost a fifth of the kernel's time). buf, geo: scratch as in _half_rows."""
+    cost a fifth of the kernel's time). buf, geo: scratch as in _half_rows.
+
+    With liquid bridges (``rupture`` > 0 [m]; ``gc`` = gamma cos(theta) [N/m], ``volume``
+    [m3]) the entries within the rupture distance are collected too and get the bridge force
+    of _half_rows_capillary in the same pass (the contact and friction terms only where the
+    spheres touch); ``rupture`` = 0: dry, the entries in contact only, as before."""
     for ii in range(i0, i1):
         i = _U(ii)
         xi0 = x[i, 0]
@@ -37,14 +43,16 @@ def _half_rows_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, es
             d1 = x[j, 1] - xi1
             d2 = x[j, 2] - xi2
             rs = ri + r[j]
-            touch = (d0 * d0 + d1 * d1 + d2 * d2) < rs * rs
+            dd = d0 * d0 + d1 * d1 + d2 * d2
+            touch = dd < rs * rs
             valid[p] &= np.uint8(touch)
             buf[c] = p
             geo[c, 0] = d0
             geo[c, 1] = d1
             geo[c, 2] = d2
             geo[c, 3] = rs
-            c += _U(touch)
+            reach = rs + rupture
+            c += _U(dd < reach * reach)
         f0 = 0.0
         f1 = 0.0
         f2 = 0.0
@@ -56,6 +64,26 @@ def _half_rows_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, es
             p = buf[k]
             j = _U(hnbr[p])
             delta, n0, n1, n2 = _geo_normal(geo, k)
+            if rupture > 0.0:
+                # the bridge (as _half_rows_capillary: separation -delta, pulling i along n
+                # towards j), then contact and friction only where the spheres touch
+                rs = geo[k, 3]
+                # 2 R* = 2 r_i r_j / (r_i + r_j), as _half_rows_capillary has it, bit for bit
+                fc = _capillary_pair(-delta, 2.0 * reff[p], gc, volume)
+                a0 = fc * n0
+                a1 = fc * n1
+                a2 = fc * n2
+                f0 += a0
+                f1 += a1
+                f2 += a2
+                f[j, 0] -= a0
+                f[j, 1] -= a1
+                f[j, 2] -= a2
+                dk0 = geo[k, 0]
+                dk1 = geo[k, 1]
+                dk2 = geo[k, 2]
+                if not dk0 * dk0 + dk1 * dk1 + dk2 * dk2 < rs * rs:
+                    continue
             vn = (v[j, 0] - v[i, 0]) * n0 + (v[j, 1] - v[i, 1]) * n1 + (v[j, 2] - v[i, 2]) * n2
             fn, sq, q4 = _half_normal(law, kn, estar, damp[p], reff[p], delta, vn)
             s_n = kn if law == 0 else 2.0 * estar * sq  # tangent stiffness S_n [N/m]
@@ -115,10 +143,11 @@ def _half_rows_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, es
 @njit(**NJIT_PARALLEL)
 def _pair_forces_half_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar,
                                kt_ratio, mu, dt, chunk, groups, cap, hist, valid, f, tq,
-                               maxov):
+                               maxov, rupture, gc, volume):
     """Normal and Cundall-Strack forces and torques from the half list (chunks and groups as
     in _pair_forces_half); f, tq and maxov are overwritten, hist (Mh, 3) and valid (Mh,)
-    updated (see _half_rows_friction)."""
+    updated (see _half_rows_friction). ``rupture`` > 0 [m]: the liquid bridges in the same
+    pass (gamma cos(theta) = ``gc`` [N/m], bridge ``volume`` [m3]); 0: dry."""
     n = x.shape[0]
     for i in prange(n):
         for c in range(3):
@@ -134,7 +163,7 @@ def _pair_forces_half_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law,
                 c = 2 * k + phase
                 _half_rows_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn,
                                     estar, kt_ratio, mu, dt, hist, valid, f, tq, maxov,
-                                    chunk[c], chunk[c + 1], buf, geo)
+                                    chunk[c], chunk[c + 1], buf, geo, rupture, gc, volume)
 
 
 @njit(**NJIT_PARALLEL)
