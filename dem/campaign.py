@@ -423,6 +423,7 @@ def run_campaign(preset, out_dir, scheduler: str | None = None, n_workers: int |
                   "crater": sum(s["outcome"] == "crater" for s in impacts)},
         "controls": [{"run_id": s["run_id"], "W": s["W"], "theta_deg": s["theta_deg"],
                       "outcome": s["outcome"], "mean_downslope_d": s["mean_downslope_d"],
+                      "collapse_d": s.get("collapse_d"),
                       "noise_peak_mps2": s["alpha_peak_dem_mps2"]} for s in controls],
         "rate_check": rate_rows,
         "failed": [{k: f[k] for k in ("task", "error")} for f in failed],

@@ -92,8 +92,16 @@ def _print_campaign(summary: dict):
                   f"{c['theta_deg']:g} deg: the layer fails there on its own", file=sys.stderr)
     noise = [c["noise_peak_mps2"] for c in summary["controls"]]
     if noise:
+        worst = max(summary["controls"], key=lambda c: abs(c["mean_downslope_d"]))
         print(f"controls (no projectile): largest excursion of the base record "
-              f"{max(noise):.3g} m/s2")
+              f"{max(noise):.3g} m/s2; largest mean downslope motion "
+              f"{worst['mean_downslope_d']:.3g} d ({worst['run_id']} at {worst['theta_deg']:g} deg)")
+        threshold = worst.get("collapse_d") or 0.5
+        if abs(worst["mean_downslope_d"]) > 0.2 * threshold:
+            print(f"dem: note: control {worst['run_id']} crept {worst['mean_downslope_d']:.2f} d "
+                  f"on its own at {worst['theta_deg']:g} deg (the outcome threshold is "
+                  f"{threshold:g} d): shots that close to that layer's slip angle are helped by "
+                  "creep", file=sys.stderr)
     for fl in summary["failed"]:
         print(f"dem: task failed: {fl['task']}: {fl['error']}", file=sys.stderr)
     print(f"campaign: {summary['out']} ({summary['files']['runs']} shots in runs.csv, "

@@ -126,6 +126,7 @@ def test_quick_campaign_resumes_without_rerunning_from_the_cli(quick_campaign, c
                      "--quiet", "--report", str(tmp_path / "drep")]) == 0
     printed = capsys.readouterr()
     assert "W = 0.0069:" in printed.out and "labkit ingest" in printed.out
+    assert "largest mean downslope motion" in printed.out
     assert "smoke-test preset" in printed.err
     again = json.loads((out / "dem" / "summary.json").read_text())
     assert (out / "runs.csv").read_text() == runs
