@@ -148,8 +148,9 @@ def analyse_ingest(ing: IngestResult, *, law: AttenuationLaw | None = None,
             f"give chi2 = {cons['chi2']:.1f} for {cons['dof']} degrees of freedom (p = "
             f"{cons['p']:.2g}); the mean at W = {cons['W_max_dev']:g} lies "
             f"{cons['max_dev_se']:.1f} standard errors from the common value. The plateau mean "
-            f"{plateau['mean_deg']:.2f} deg is a poor description there: use --theta-m "
-            "interpolate, or a narrower --w-range.")
+            f"{plateau['mean_deg']:.2f} deg is a poor description there: "
+            + ("the shot fit uses theta_m(W) interpolated instead." if theta_m_mode != "plateau"
+               else "use --theta-m interpolate, or a narrower --w-range."))
     base = Base.rectangle(setup.container_width_m, setup.container_length_m)
     kw = dict(thickness_m=setup.layer_thickness_m, grain_m=setup.grain_diameter_m, base=base,
               thickness_err_m=setup.layer_thickness_err_m,

@@ -253,6 +253,12 @@ def test_inconsistent_plateau_is_warned(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "theta_m is not flat over 0.004 <= W <= 0.02" in err and "chi2 =" in err
     assert "use --theta-m interpolate" in err
+    # with it, the note says what the fit does instead of asking for it
+    assert main(["report", str(root), "--out", str(tmp_path / "r2"), "--draws", "10000",
+                 "--quiet", "--w-range", "0.004,0.02", "--theta-m", "interpolate"]) == 0
+    err = capsys.readouterr().err
+    assert "theta_m is not flat" in err and "use --theta-m interpolate" not in err
+    assert "the shot fit uses theta_m(W) interpolated instead" in err
 
 
 def test_separated_shots_are_printed_as_a_bound(tmp_path, capsys):
