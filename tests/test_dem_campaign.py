@@ -134,3 +134,22 @@ def test_quick_campaign_resumes_without_rerunning_from_the_cli(quick_campaign, c
     assert again["wall_s"] < first["wall_s"]
     page = (tmp_path / "drep" / "index.html").read_text()
     assert "theta_m: the tilt tests" in page and "Smoke-test preset" in page
+
+
+def test_tilt_test_integrates_the_same_layer_with_another_dt(quick_campaign, tmp_path):
+    """tilt_test(dt_fraction=) (benchmarks/tilt_convergence.py) runs the layer as poured with
+    another time step: half the dt, twice the steps over the same angles."""
+    from dem.layer import tilt_test
+
+    out, _ = quick_campaign
+    plan = load_campaign_preset("wet_quick")
+    spec = plan.spec(plan.W[0], plan.seeds[0])
+    layer = out / "dem" / "layers" / f"W{plan.W[0]:g}_s{plan.seeds[0]}" / "layer.npz"
+    runs = [tilt_test(spec, layer, tmp_path / f"t{k}.npz", 20.0, 40.0, max_deg=41.0, threads=1,
+                      dt_fraction=f)
+            for k, f in enumerate((None, 0.5 * spec.dt_fraction))]
+    assert not any(r["slipped"] for r in runs)
+    start = json.loads(str(np.load(layer)["meta"]))  # the tilt counts on from the layer's clock
+    steps = [r["steps"] - start["step"] for r in runs]
+    assert steps[0] > 100 and steps[1] == pytest.approx(2 * steps[0], rel=0.01)
+    assert runs[1]["t_s"] == pytest.approx(runs[0]["t_s"], rel=1e-3)
