@@ -31,19 +31,11 @@ import tempfile
 import time
 from pathlib import Path
 
+from dem.threads import cpu_model  # noqa: F401 (one definition; the other benchmarks import it here)
+
 ROOT = Path(__file__).resolve().parents[1]
 PY = sys.executable
 LABKIT = str(Path(PY).parent / "labkit")
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def make_inputs(root: Path, n_shots: int) -> tuple[Path, Path]:

@@ -38,6 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import wet
 from .files import atomic_json, atomic_write_text
 from .layer import LayerSpec, impact_shot, lab_record, prepare_layer, tilt_test
 from .scene import SceneError
@@ -273,7 +274,7 @@ def _campaign_toml(plan: CampaignPlan, preset_name: str, shots: list[dict],
         f"projectile_mass_g = {plan.projectile_mass_kg * 1e3:g}",
         f"impact_speed_mps = {float(v.mean()):.4g}   # mean; runs.csv speed_mps per shot",
         f"impact_speed_err_mps = {float(v.std()):.4g}   # their sd",
-        "gravity_mps2 = 9.80665",
+        f"gravity_mps2 = {wet.STANDARD_GRAVITY_MPS2:g}",
         "",
         "[accelerometer]",
         f"sampling_rate_hz = {LAB_RATE_HZ:g}",

@@ -13,7 +13,6 @@ import base64
 import html
 import json
 import math
-import platform
 from pathlib import Path
 
 import matplotlib
@@ -21,26 +20,18 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from scipy.constants import g as STANDARD_GRAVITY_MPS2  # noqa: E402
 
 from .files import atomic_write_text  # noqa: E402
 from .state import FIXED  # noqa: E402
+from .threads import cpu_model  # noqa: E402
 
 __all__ = ["write_campaign_report", "PAPER_THETA_M"]
 
 #: The paper's tilt tests: the dry pile's surface flow, and the plateau mean of theta_m for
 #: 0.0069 <= W <= 0.020 [deg] (Sec. 3).
 PAPER_THETA_M = {"dry_deg": 25.0, "plateau_deg": 68.4, "plateau_W": (0.0069, 0.020)}
-G = 9.80665
-
-
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
+G = STANDARD_GRAVITY_MPS2
 
 
 def _save(fig, path: Path) -> Path:
@@ -319,7 +310,7 @@ img{{width:100%}} .warn{{background:#fff6e0;border-left:4px solid #e0a000;paddin
 {smoke}{failed}{spont_html}
 <p>{len(tilts)} layers (tilt tests), {len(impacts)} impacts, {len(summary['controls'])} controls;
 {summary['wall_s']:.0f} s of wall time in this run (tasks reused from an earlier run take none) on
-{html.escape(_cpu_model())}. The campaign folder (campaign.toml, runs.csv, theta_m.csv,
+{html.escape(cpu_model())}. The campaign folder (campaign.toml, runs.csv, theta_m.csv,
 waveforms/) is the lab's format: <code>labkit ingest</code> and <code>labkit report</code> read it
 unchanged.</p>
 <h2>theta_m: the tilt tests</h2>

@@ -178,7 +178,7 @@ def layer_doc(spec: LayerSpec, theta_deg: float = 0.0) -> dict:
                            "contact_angle_deg": spec.contact_angle_deg,
                            "bridge_volume_m3": wet.bridge_volume(spec.W, d), "walls": False}
     doc["walls"] = walls
-    g = tilted_gravity(9.80665, theta_deg)
+    g = tilted_gravity(wet.STANDARD_GRAVITY_MPS2, theta_deg)
     doc["gravity"] = {"vector_mps2": [float(v) for v in g]}
     return doc
 

@@ -161,6 +161,12 @@ class Simulation:
         # traversal of the list instead of two; _half_rows_friction)
         self.bridged = (self.half and self.friction and self.cohesion
                         and scene.cohesion.rupture_distance_m > 0.0)
+        c = scene.cohesion
+        # the friction kernel's bridge arguments (rupture [m], gamma cos(theta) [N/m], volume
+        # [m3]); zeros: dry
+        self.bridge_args = ((c.rupture_distance_m, c.surface_tension_Npm
+                             * math.cos(c.contact_angle_rad), c.bridge_volume_m3)
+                            if self.bridged else (0.0, 0.0, 0.0))
         self._alloc(x_ref)
 
     # -- arrays --------------------------------------------------------------------------
@@ -404,14 +410,11 @@ class Simulation:
         if self.friction:
             fr = self.scene.friction
             if self.half:
-                bridge = ((c.rupture_distance_m, c.surface_tension_Npm
-                           * math.cos(c.contact_angle_rad), c.bridge_volume_m3)
-                          if self.bridged else (0.0, 0.0, 0.0))
                 K._pair_forces_half_friction(
                     s.x, s.v, s.w, s.r, self.inv2r, self.hstart, self.hnbr, self.damp, self.reff,
                     self.law, self.kn, self.estar, fr.tangential_stiffness_ratio, fr.mu_pp,
                     self.dt, self.chunk, self._half_groups(), self.hcap, self.hist_h,
-                    self.hvalid, self.f, self.tq, self.maxov, *bridge)
+                    self.hvalid, self.f, self.tq, self.maxov, *self.bridge_args)
             else:
                 K._pair_forces_friction(s.x, s.v, s.w, s.r, s.m, self.start, self.nbr,
                                         self.law, self.kn, self.ce, self.estar, self.de,

@@ -24,7 +24,9 @@ An explicit ``threads=N`` is used as given (a benchmark, a Dask worker's single 
 from __future__ import annotations
 
 import os
+import platform
 import time
+from pathlib import Path
 
 import numba
 
@@ -49,6 +51,17 @@ BLOCK_S = 0.1
 #: The other count must be this much faster, in two probes in a row, to be taken [-] (a
 #: pour's cost per step drifts by ~10 % between blocks; contention changes it 2-5x).
 SWITCH_MARGIN = 0.15
+
+
+def cpu_model() -> str:
+    """The CPU's model name (/proc/cpuinfo), for benchmarks and reports: machines differ."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
 
 
 def available_cpus() -> int:
