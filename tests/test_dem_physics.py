@@ -225,6 +225,58 @@ def test_half_list_friction_follows_the_full_list(rng, law, wet):
                                    atol=1e-9 * np.abs(hf).max())
 
 
+@pytest.mark.parametrize("big", [False, True], ids=["packing", "big-sphere"])
+@pytest.mark.parametrize("wet", [False, True], ids=["dry", "wet"])
+@pytest.mark.parametrize("law", ["hooke", "hertz"])
+def test_blocked_friction_pass_equals_the_row_by_row_one(rng, law, wet, big):
+    """The production half-list friction pass works in blocks of contacts (gather, one
+    vectorised loop, scatter: kernels.friction._BLOCK); its reference does each row at once
+    (_pair_forces_half_friction_rows). On a spinning polydisperse packing with springs from
+    200 steps, and around a sphere 8 d across whose row is longer than a block (the fallback
+    to the row kernel): dry, forces, torques, springs and overlaps are the same bit for bit;
+    wet, the bridges are summed in another order within a row: the same to 1e-12."""
+    g = np.stack(np.meshgrid(*[np.arange(14)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    x = (g + 0.5) * 0.95 * D + rng.uniform(-0.01, 0.01, g.shape) * D
+    c, rb = x.mean(0), 4.0 * D
+    if big:
+        x = np.vstack([c, x[np.linalg.norm(x - c, axis=1) > rb + 0.42 * D]])
+    n = len(x)
+    r = D / 2 * (1 - 0.1 * rng.uniform(0, 1, n))
+    if big:
+        r[0] = rb
+    m = RHO * 4 / 3 * math.pi * r**3
+    coh = ({"surface_tension_Npm": 0.072, "contact_angle_deg": 10.0, "bridge_volume_m3": 2e-9}
+           if wet else None)
+    sc = scene(law=law, e=0.8, dtf=0.02, friction={"mu_pp": 0.5, "mu_pw": 0.5}, cohesion=coh)
+    st = State.new(x, r, m, v=rng.normal(0, 0.3, (n, 3)))
+    st.w[:] = rng.normal(0, 100.0, (n, 3))
+    sim = Simulation(sc, st, skin=0.2 * D)
+    sim.run(200)
+    if big:
+        assert sim.hcap > K.friction._BLOCK  # the big sphere's row: done by the row kernel
+    else:
+        assert len(sim.chunk) > 4  # both phases have work
+    fr = sim.scene.friction
+
+    def run(kernel):
+        h, val = sim.hist_h.copy(), sim.hvalid.copy()
+        f, tq, mo = np.zeros_like(sim.f), np.zeros_like(sim.tq), np.zeros_like(sim.maxov)
+        kernel(sim.state.x, sim.state.v, sim.state.w, sim.state.r, sim.inv2r, sim.hstart,
+               sim.hnbr, sim.damp, sim.reff, sim.law, sim.kn, sim.estar,
+               fr.tangential_stiffness_ratio, fr.mu_pp, sim.dt, sim.chunk, sim._half_groups(),
+               sim.hcap, h, val, f, tq, mo, *sim.bridge_args)
+        return f, tq, mo, np.where(val[:, None] == 1, h, 0.0), val
+
+    blocked, rows = run(K._pair_forces_half_friction), run(K._pair_forces_half_friction_rows)
+    assert rows[4].sum() > n / 3  # contacts with springs
+    assert (np.abs(rows[3]).max(axis=1) > 0).sum() > n / 3
+    for name, a, b in zip(("f", "tq", "maxov", "springs", "valid"), blocked, rows, strict=True):
+        if wet and name in ("f", "tq"):
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-12 * np.abs(b).max(), err_msg=name)
+        else:
+            np.testing.assert_array_equal(a, b, err_msg=name)
+
+
 def test_sphere_resting_on_a_plane_overlaps_mg_over_k():
     plane = {"type": "plane", "point_m": [0, 0, 0], "normal": [0, 0, 1]}
     g = 9.80665

@@ -52,9 +52,13 @@ from .cells import (  # noqa: F401
     _remap_history,
 )
 from .friction import (  # noqa: F401
+    _block_bridges,
+    _block_contacts,
     _half_rows_friction,
+    _half_rows_friction_blocked,
     _pair_forces_friction,
     _pair_forces_half_friction,
+    _pair_forces_half_friction_rows,
 )
 from .integrate import (  # noqa: F401
     _kick,

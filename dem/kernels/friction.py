@@ -140,13 +140,301 @@ def _half_rows_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, es
         maxov[i] = mo
 
 
+#: Contacts one block of the blocked half-list pass holds. Its scratch is a structure of
+#: arrays (one row of _BLOCK values per field, 33 + 8 fields: 21 kB), so that the arithmetic
+#: of a block's contacts is one loop over contiguous arrays that LLVM vectorises (4 contacts
+#: a ymm instruction: the square roots and divisions of the spring and the Coulomb cap run
+#: side by side instead of one after another). The fields' offsets are compile-time
+#: constants: with the rows' stride a run-time value LLVM gave up ("too many memory checks
+#: needed"). 64, 128, 256 contacts: 2.45, 2.52, 2.56 ms a pass (paper bed, 1 thread).
+_BLOCK = 64
+# contact block: geometry (d = x_j - x_i, r_i + r_j); gathered (v_i - v_j, w_i, w_j, r_i,
+# r_j, spring, damping constant, R*, max(1/2r)); computed (force on i, n x F_t, lever arms,
+# spring, overlap/d)
+(_D0, _D1, _D2, _RS, _E0, _E1, _E2, _WI0, _WI1, _WI2, _WJ0, _WJ1, _WJ2, _RI, _RJ, _H0, _H1,
+ _H2, _DAMP, _REFF, _INV2R, _G0, _G1, _G2, _C0, _C1, _C2, _LI, _LJ, _S0, _S1, _S2,
+ _OV) = (_U(k * _BLOCK) for k in range(33))
+_NFIELD = 33
+# bridge block: geometry, R*; computed: the bridge force on i
+(_B_D0, _B_D1, _B_D2, _B_RS, _B_REFF, _B_A0, _B_A1, _B_A2) = (_U(k * _BLOCK) for k in range(8))
+_NFIELD_B = 8
+# the per-contact laws inlined by numba itself: a call to a jitted function keeps its error
+# status check (a switch), and LLVM does not vectorise a loop with one
+_half_normal_inline = njit(inline="always", **NJIT)(_half_normal.py_func)
+_tangential_inline = njit(inline="always", **NJIT)(_tangential.py_func)
+
+
+@njit(**NJIT)
+def _block_contacts(G, nc, law, kn, estar, kt_ratio, mu, dt):
+    """The forces of a block's nc contacts (fields of G: see _BLOCK): the arithmetic of
+    _half_rows_friction, contact by contact the same operations (the same results bit for
+    bit), in one loop without memory dependences between contacts."""
+    for k in range(nc):
+        d0 = G[_D0 + k]
+        d1 = G[_D1 + k]
+        d2 = G[_D2 + k]
+        dist = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        inv = 1.0 / dist
+        delta = G[_RS + k] - dist
+        n0 = d0 * inv
+        n1 = d1 * inv
+        n2 = d2 * inv
+        e0 = G[_E0 + k]
+        e1 = G[_E1 + k]
+        e2 = G[_E2 + k]
+        vn = -(e0 * n0 + e1 * n1 + e2 * n2)  # (v_j - v_i).n
+        damp = G[_DAMP + k]
+        fn, sq, q4 = _half_normal_inline(law, kn, estar, damp, G[_REFF + k], delta, vn)
+        s_n = kn if law == 0 else 2.0 * estar * sq  # tangent stiffness S_n [N/m]
+        eta_t = 0.5 * damp * q4
+        li = G[_RI + k] - 0.5 * delta
+        lj = G[_RJ + k] - 0.5 * delta
+        a0 = li * G[_WI0 + k] + lj * G[_WJ0 + k]
+        a1 = li * G[_WI1 + k] + lj * G[_WJ1 + k]
+        a2 = li * G[_WI2 + k] + lj * G[_WJ2 + k]
+        ft0, ft1, ft2, s0, s1, s2 = _tangential_inline(
+            e0 + (a1 * n2 - a2 * n1), e1 + (a2 * n0 - a0 * n2), e2 + (a0 * n1 - a1 * n0),
+            n0, n1, n2, G[_H0 + k], G[_H1 + k], G[_H2 + k], fn, kt_ratio * s_n, eta_t, mu, dt)
+        G[_S0 + k] = s0
+        G[_S1 + k] = s1
+        G[_S2 + k] = s2
+        G[_G0 + k] = -fn * n0 + ft0
+        G[_G1 + k] = -fn * n1 + ft1
+        G[_G2 + k] = -fn * n2 + ft2
+        G[_C0 + k] = n1 * ft2 - n2 * ft1
+        G[_C1 + k] = n2 * ft0 - n0 * ft2
+        G[_C2 + k] = n0 * ft1 - n1 * ft0
+        G[_LI + k] = li
+        G[_LJ + k] = lj
+        G[_OV + k] = delta * G[_INV2R + k]
+
+
+@njit(**NJIT)
+def _block_bridges(GB, nb, gc, volume):
+    """The liquid-bridge forces on i of a block's nb bridged entries (as
+    _half_rows_friction: separation -delta, along n towards j), in one vectorised loop."""
+    for k in range(nb):
+        d0 = GB[_B_D0 + k]
+        d1 = GB[_B_D1 + k]
+        d2 = GB[_B_D2 + k]
+        dist = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        inv = 1.0 / dist
+        fc = _capillary_pair(dist - GB[_B_RS + k], 2.0 * GB[_B_REFF + k], gc, volume)
+        GB[_B_A0 + k] = fc * (d0 * inv)
+        GB[_B_A1 + k] = fc * (d1 * inv)
+        GB[_B_A2 + k] = fc * (d2 * inv)
+
+
+@njit(**NJIT)
+def _half_rows_friction_blocked(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar,
+                                kt_ratio, mu, dt, hist, valid, f, tq, maxov, i0, i1, G, P, J,
+                                GB, PB, JB, RI, RE, REB, buf, geo, rupture, gc, volume):
+    """Rows i0..i1-1 of the half list with friction (and bridges where ``rupture`` > 0), in
+    blocks of up to _BLOCK contacts and _BLOCK bridges: (1) the rows' entries are scanned as
+    in _half_rows_friction (contacts into G, P, J; bridged entries into GB, PB, JB; row i's
+    ends in RE, REB); (2) the contacts' particle data and springs are gathered into G; (3)
+    _block_contacts and _block_bridges compute every force of the block; (4) the forces are
+    added row by row, in the rows' order: to i its row's bridges, then its contacts; to j the
+    opposite. The contact terms are those of _half_rows_friction bit for bit; with bridges
+    the sum over a row is in another order (its bridges first), the same to rounding. A row
+    with more entries than a block holds is done by _half_rows_friction (buf, geo)."""
+    ii = i0
+    while ii < i1:
+        # (1) scan rows into the block
+        nc = _U(0)
+        nb = _U(0)
+        nr = _U(0)
+        while ii < i1 and nr < _U(_BLOCK):
+            i = _U(ii)
+            lo = _U(hstart[i])
+            hi = _U(hstart[ii + 1])
+            if hi - lo > _U(_BLOCK) - max(nc, nb):
+                break
+            xi0 = x[i, 0]
+            xi1 = x[i, 1]
+            xi2 = x[i, 2]
+            ri = r[i]
+            for p in range(lo, hi):
+                j = _U(hnbr[p])
+                d0 = x[j, 0] - xi0
+                d1 = x[j, 1] - xi1
+                d2 = x[j, 2] - xi2
+                rs = ri + r[j]
+                dd = d0 * d0 + d1 * d1 + d2 * d2
+                touch = dd < rs * rs
+                valid[p] &= np.uint8(touch)
+                P[nc] = p
+                J[nc] = j
+                G[_D0 + nc] = d0
+                G[_D1 + nc] = d1
+                G[_D2 + nc] = d2
+                G[_RS + nc] = rs
+                nc += _U(touch)
+                if rupture > 0.0:
+                    PB[nb] = p
+                    JB[nb] = j
+                    GB[_B_D0 + nb] = d0
+                    GB[_B_D1 + nb] = d1
+                    GB[_B_D2 + nb] = d2
+                    GB[_B_RS + nb] = rs
+                    reach = rs + rupture
+                    nb += _U(dd < reach * reach)
+            RI[nr] = i
+            RE[nr] = nc
+            REB[nr] = nb
+            nr += _U(1)
+            ii += 1
+        if nr == 0:  # a row longer than a block
+            _half_rows_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar,
+                                kt_ratio, mu, dt, hist, valid, f, tq, maxov, ii, ii + 1, buf,
+                                geo, rupture, gc, volume)
+            ii += 1
+            continue
+        # (2) gather
+        k0 = _U(0)
+        for q in range(nr):
+            i = RI[q]
+            for k in range(k0, RE[q]):
+                p = P[k]
+                j = J[k]
+                G[_E0 + k] = v[i, 0] - v[j, 0]
+                G[_E1 + k] = v[i, 1] - v[j, 1]
+                G[_E2 + k] = v[i, 2] - v[j, 2]
+                G[_WI0 + k] = w[i, 0]
+                G[_WI1 + k] = w[i, 1]
+                G[_WI2 + k] = w[i, 2]
+                G[_WJ0 + k] = w[j, 0]
+                G[_WJ1 + k] = w[j, 1]
+                G[_WJ2 + k] = w[j, 2]
+                G[_RI + k] = r[i]
+                G[_RJ + k] = r[j]
+                if valid[p]:
+                    G[_H0 + k] = hist[p, 0]
+                    G[_H1 + k] = hist[p, 1]
+                    G[_H2 + k] = hist[p, 2]
+                else:  # a new contact
+                    G[_H0 + k] = 0.0
+                    G[_H1 + k] = 0.0
+                    G[_H2 + k] = 0.0
+                G[_DAMP + k] = damp[p]
+                G[_REFF + k] = reff[p]
+                G[_INV2R + k] = max(inv2r[i], inv2r[j])
+            k0 = RE[q]
+        for k in range(nb):
+            GB[_B_REFF + k] = reff[PB[k]]
+        # (3) compute
+        _block_contacts(G, nc, law, kn, estar, kt_ratio, mu, dt)
+        if nb > 0:
+            _block_bridges(GB, nb, gc, volume)
+        # (4) scatter, row by row
+        k0 = _U(0)
+        kb = _U(0)
+        for q in range(nr):
+            i = RI[q]
+            f0 = 0.0
+            f1 = 0.0
+            f2 = 0.0
+            t0 = 0.0
+            t1 = 0.0
+            t2 = 0.0
+            for k in range(kb, REB[q]):
+                j = JB[k]
+                a0 = GB[_B_A0 + k]
+                a1 = GB[_B_A1 + k]
+                a2 = GB[_B_A2 + k]
+                f0 += a0
+                f1 += a1
+                f2 += a2
+                f[j, 0] -= a0
+                f[j, 1] -= a1
+                f[j, 2] -= a2
+            kb = REB[q]
+            mo = maxov[i]
+            for k in range(k0, RE[q]):
+                p = P[k]
+                j = J[k]
+                valid[p] = 1
+                hist[p, 0] = G[_S0 + k]
+                hist[p, 1] = G[_S1 + k]
+                hist[p, 2] = G[_S2 + k]
+                g0 = G[_G0 + k]
+                g1 = G[_G1 + k]
+                g2 = G[_G2 + k]
+                f0 += g0
+                f1 += g1
+                f2 += g2
+                f[j, 0] -= g0
+                f[j, 1] -= g1
+                f[j, 2] -= g2
+                c0 = G[_C0 + k]
+                c1 = G[_C1 + k]
+                c2 = G[_C2 + k]
+                li = G[_LI + k]
+                lj = G[_LJ + k]
+                t0 += li * c0
+                t1 += li * c1
+                t2 += li * c2
+                tq[j, 0] += lj * c0
+                tq[j, 1] += lj * c1
+                tq[j, 2] += lj * c2
+                ov = G[_OV + k]
+                mo = max(mo, ov)
+                maxov[j] = max(maxov[j], ov)
+            k0 = RE[q]
+            f[i, 0] += f0
+            f[i, 1] += f1
+            f[i, 2] += f2
+            tq[i, 0] += t0
+            tq[i, 1] += t1
+            tq[i, 2] += t2
+            maxov[i] = mo
+
+
 @njit(**NJIT_PARALLEL)
 def _pair_forces_half_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar,
                                kt_ratio, mu, dt, chunk, groups, cap, hist, valid, f, tq,
                                maxov, rupture, gc, volume):
     """Normal and Cundall-Strack forces and torques from the half list (chunks and groups as
     in _pair_forces_half); f, tq and maxov are overwritten, hist (Mh, 3) and valid (Mh,)
-    updated (see _half_rows_friction). ``rupture`` > 0 [m]: the liquid bridges in the same
+    updated (see _half_rows_friction), in blocks (_half_rows_friction_blocked). ``rupture``
+    > 0 [m]: the liquid bridges in the same pass (gamma cos(theta) = ``gc`` [N/m], bridge
+    ``volume`` [m3]); 0: dry. Dry, the same results bit for bit as
+    _pair_forces_half_friction_rows (the reference: row by row)."""
+    n = x.shape[0]
+    for i in prange(n):
+        for c in range(3):
+            f[i, c] = 0.0
+            tq[i, c] = 0.0
+        maxov[i] = 0.0
+    n_tasks = groups.shape[1] - 1
+    for phase in range(2):
+        for t in prange(n_tasks):
+            G = np.empty(_NFIELD * _BLOCK)
+            GB = np.empty(_NFIELD_B * _BLOCK)
+            P = np.empty(_BLOCK, np.uint64)
+            J = np.empty(_BLOCK, np.uint64)
+            PB = np.empty(_BLOCK, np.uint64)
+            JB = np.empty(_BLOCK, np.uint64)
+            RI = np.empty(_BLOCK, np.uint64)
+            RE = np.empty(_BLOCK, np.uint64)
+            REB = np.empty(_BLOCK, np.uint64)
+            buf = np.empty(max(cap, 1), np.uint64)
+            geo = np.empty((max(cap, 1), 4))
+            for k in range(groups[phase, t], groups[phase, t + 1]):
+                c = 2 * k + phase
+                _half_rows_friction_blocked(
+                    x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar, kt_ratio, mu,
+                    dt, hist, valid, f, tq, maxov, chunk[c], chunk[c + 1], G, P, J, GB, PB, JB,
+                    RI, RE, REB, buf, geo, rupture, gc, volume)
+
+
+@njit(**NJIT_PARALLEL)
+def _pair_forces_half_friction_rows(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar,
+                               kt_ratio, mu, dt, chunk, groups, cap, hist, valid, f, tq,
+                               maxov, rupture, gc, volume):
+    """The reference of _pair_forces_half_friction: the same pass row by row
+    (_half_rows_friction), without blocks; f, tq and maxov are overwritten, hist (Mh, 3) and
+    valid (Mh,) updated. ``rupture`` > 0 [m]: the liquid bridges in the same
     pass (gamma cos(theta) = ``gc`` [N/m], bridge ``volume`` [m3]); 0: dry."""
     n = x.shape[0]
     for i in prange(n):
