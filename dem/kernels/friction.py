@@ -162,13 +162,16 @@ _NFIELD_B = 8
 # status check (a switch), and LLVM does not vectorise a loop with one
 _half_normal_inline = njit(inline="always", **NJIT)(_half_normal.py_func)
 _tangential_inline = njit(inline="always", **NJIT)(_tangential.py_func)
+_capillary_pair_inline = njit(inline="always", **NJIT)(_capillary_pair.py_func)
 
 
 @njit(**NJIT)
-def _block_contacts(G, nc, law, kn, estar, kt_ratio, mu, dt):
+def _block_contacts(G, nc, law, kn, estar, kt_ratio, mu, dt, gc, volume):
     """The forces of a block's nc contacts (fields of G: see _BLOCK): the arithmetic of
-    _half_rows_friction, contact by contact the same operations (the same results bit for
-    bit), in one loop without memory dependences between contacts."""
+    _half_rows_friction, contact by contact the same operations (dry, the same results bit
+    for bit), in one loop without memory dependences between contacts. ``gc`` > 0 [N/m]:
+    the force on i includes the bridge's contact value (_capillary_pair at separation
+    -delta < 0, bridge ``volume`` [m3])."""
     for k in range(nc):
         d0 = G[_D0 + k]
         d1 = G[_D1 + k]
@@ -198,9 +201,17 @@ def _block_contacts(G, nc, law, kn, estar, kt_ratio, mu, dt):
         G[_S0 + k] = s0
         G[_S1 + k] = s1
         G[_S2 + k] = s2
-        G[_G0 + k] = -fn * n0 + ft0
-        G[_G1 + k] = -fn * n1 + ft1
-        G[_G2 + k] = -fn * n2 + ft2
+        g0 = -fn * n0 + ft0
+        g1 = -fn * n1 + ft1
+        g2 = -fn * n2 + ft2
+        if gc > 0.0:
+            fc = _capillary_pair_inline(-delta, 2.0 * G[_REFF + k], gc, volume)
+            g0 += fc * n0
+            g1 += fc * n1
+            g2 += fc * n2
+        G[_G0 + k] = g0
+        G[_G1 + k] = g1
+        G[_G2 + k] = g2
         G[_C0 + k] = n1 * ft2 - n2 * ft1
         G[_C1 + k] = n2 * ft0 - n0 * ft2
         G[_C2 + k] = n0 * ft1 - n1 * ft0
@@ -211,8 +222,9 @@ def _block_contacts(G, nc, law, kn, estar, kt_ratio, mu, dt):
 
 @njit(**NJIT)
 def _block_bridges(GB, nb, gc, volume):
-    """The liquid-bridge forces on i of a block's nb bridged entries (as
-    _half_rows_friction: separation -delta, along n towards j), in one vectorised loop."""
+    """The liquid-bridge forces on i of a block's nb bridges between spheres that do not
+    touch (as _half_rows_friction: separation -delta, along n towards j), in one vectorised
+    loop."""
     for k in range(nb):
         d0 = GB[_B_D0 + k]
         d1 = GB[_B_D1 + k]
@@ -231,13 +243,14 @@ def _half_rows_friction_blocked(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law
                                 GB, PB, JB, RI, RE, REB, buf, geo, rupture, gc, volume):
     """Rows i0..i1-1 of the half list with friction (and bridges where ``rupture`` > 0), in
     blocks of up to _BLOCK contacts and _BLOCK bridges: (1) the rows' entries are scanned as
-    in _half_rows_friction (contacts into G, P, J; bridged entries into GB, PB, JB; row i's
-    ends in RE, REB); (2) the contacts' particle data and springs are gathered into G; (3)
-    _block_contacts and _block_bridges compute every force of the block; (4) the forces are
-    added row by row, in the rows' order: to i its row's bridges, then its contacts; to j the
-    opposite. The contact terms are those of _half_rows_friction bit for bit; with bridges
-    the sum over a row is in another order (its bridges first), the same to rounding. A row
-    with more entries than a block holds is done by _half_rows_friction (buf, geo)."""
+    in _half_rows_friction (contacts into G, P, J; bridges between spheres that do not touch
+    into GB, PB, JB; row i's ends in RE, REB); (2) the contacts' particle data and springs
+    are gathered into G; (3) _block_contacts (with the bridge of a contact) and
+    _block_bridges compute every force of the block; (4) the forces are added row by row, in
+    the rows' order: to i its row's bridges, then its contacts; to j the opposite. Dry, the
+    results are those of _half_rows_friction bit for bit; with bridges a row's forces are
+    summed in another order, the same to rounding. A row with more entries than a block
+    holds is done by _half_rows_friction (buf, geo)."""
     ii = i0
     while ii < i1:
         # (1) scan rows into the block
@@ -278,7 +291,7 @@ def _half_rows_friction_blocked(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law
                     GB[_B_D2 + nb] = d2
                     GB[_B_RS + nb] = rs
                     reach = rs + rupture
-                    nb += _U(dd < reach * reach)
+                    nb += _U(dd < reach * reach) - _U(touch)  # touching: with the contact
             RI[nr] = i
             RE[nr] = nc
             REB[nr] = nb
@@ -323,7 +336,8 @@ def _half_rows_friction_blocked(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law
         for k in range(nb):
             GB[_B_REFF + k] = reff[PB[k]]
         # (3) compute
-        _block_contacts(G, nc, law, kn, estar, kt_ratio, mu, dt)
+        _block_contacts(G, nc, law, kn, estar, kt_ratio, mu, dt, gc if rupture > 0.0 else 0.0,
+                        volume)
         if nb > 0:
             _block_bridges(GB, nb, gc, volume)
         # (4) scatter, row by row
