@@ -4,7 +4,8 @@ partition / energy / simulate):
 - :mod:`.cells`: cell list, Verlet neighbour list, half list, spring carry-over, pair geometry;
 - :mod:`.laws`: per-contact normal and tangential laws on scalars;
 - :mod:`.pairs`: normal contact forces (full list; half list, fused with walls and kick);
-- :mod:`.friction`: Cundall-Strack friction (forces and torques);
+- :mod:`.friction`: Cundall-Strack friction (forces and torques; the half-list pass in blocks
+  of contacts whose arithmetic is one vectorised loop, and its row-by-row reference);
 - :mod:`.capillary`: liquid bridges;
 - :mod:`.walls`: particle-wall contacts;
 - :mod:`.integrate`: velocity-Verlet kicks and drift, the periodic scan;

@@ -1,5 +1,7 @@
 """Coulomb friction with Cundall-Strack springs (contact history): half-list and full-list
-kernels (forces and torques).
+kernels (forces and torques). The half-list pass the engine runs works in blocks of contacts
+(_half_rows_friction_blocked: scan, gather, one vectorised loop, scatter); the row-by-row
+kernel (_half_rows_friction) is its reference and does the rows longer than a block.
 
 Private numba kernels on plain arrays (see :mod:`dem.kernels`)."""
 
@@ -443,9 +445,9 @@ def _pair_forces_half_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law,
 
 
 @njit(**NJIT_PARALLEL)
-def _pair_forces_half_friction_rows(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar,
-                               kt_ratio, mu, dt, chunk, groups, cap, hist, valid, f, tq,
-                               maxov, rupture, gc, volume):
+def _pair_forces_half_friction_rows(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn,
+                                    estar, kt_ratio, mu, dt, chunk, groups, cap, hist, valid,
+                                    f, tq, maxov, rupture, gc, volume):
     """The reference of _pair_forces_half_friction: the same pass row by row
     (_half_rows_friction), without blocks; f, tq and maxov are overwritten, hist (Mh, 3) and
     valid (Mh,) updated. ``rupture`` > 0 [m]: the liquid bridges in the same
