@@ -261,7 +261,8 @@ def _campaign_toml(plan: CampaignPlan, preset_name: str, shots: list[dict],
         f'name = "{plan.name}"',
         f'description = "DEM: {len(plan.W)} water contents x {len(plan.seeds)} layers, tilt '
         f'tests at {plan.tilt_rate_deg_per_s:g} deg/s and impacts; time on the lab clock '
-        f'(t_dem x sqrt(6 mm / D)); Bond number {spec.bond_number:.3g}"',
+        f'(t_dem x sqrt(6 mm / D)); Bond number {spec.bond_number:.3g}; bridges form '
+        f'{"on contact" if spec.bridge_formation == "contact" else "within reach"}"',
         "",
         "[setup]",
         f"grain_diameter_mm = {d_mm:g}",

@@ -32,6 +32,8 @@ def save_checkpoint(path, sim: Simulation, meta: dict | None = None) -> Path:
     if sim.friction:
         arrays.update(tq=sim.tq, nbr_start=sim.start, nbr_ids=s.ids[sim.nbr],
                       hist=sim.history_full(), hist_w=sim.hist_w)
+        if sim.on_contact:  # which pairs hold a bridge (bridges that form on contact)
+            arrays["bridges"] = sim.bridges_full()
     return atomic_savez(path, **arrays)
 
 
@@ -59,8 +61,15 @@ def load_checkpoint(path, scene: Scene, **sim_kw) -> Simulation:
     sim.f[:] = z["f"][p]
     if sim.friction:
         sim.tq[:] = z["tq"][p]
+        bridges = None
+        if sim.on_contact:
+            if "bridges" not in z.files:
+                raise ValueError(f"{path}: no bridge state saved, but the scene's bridges form "
+                                 "on contact")
+            bridges = sim._remap_bridges(z["nbr_start"], z["nbr_ids"], z["bridges"], p,
+                                         sim.start, sim.state.ids[sim.nbr])
         sim.set_history_full(K._remap_history(z["nbr_start"], z["nbr_ids"], z["hist"], p,
-                                              sim.start, sim.state.ids[sim.nbr]))
+                                              sim.start, sim.state.ids[sim.nbr]), bridges)
         sim.hist_w[:] = z["hist_w"][p]
     sim.meta = meta
     return sim

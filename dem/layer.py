@@ -79,6 +79,10 @@ class LayerSpec:
         pull, stays ~0.5 % of d), restitution, friction grain-grain and grain-wall.
     bond : str or float
         "slab" (keep the lab's Bo d / h), "grain" (keep Bo = 110) or a Bond number.
+    bridge_formation : str
+        "reach": a bridge acts between any two grains within the rupture distance; "contact":
+        it forms where grains touch (at wetting, and at every later contact) and breaks
+        beyond the rupture distance (Lian et al. 1993; dem.scene.Cohesion.formation).
     contact_angle_deg : float
         Water on glass: 0.
     seed : int
@@ -100,6 +104,7 @@ class LayerSpec:
     mu_pp: float = 0.5
     mu_pw: float = 0.5
     bond: str | float = "slab"
+    bridge_formation: str = "reach"
     contact_angle_deg: float = 0.0
     seed: int = 0
     dt_fraction: float = 0.05
@@ -177,6 +182,8 @@ def layer_doc(spec: LayerSpec, theta_deg: float = 0.0) -> dict:
         doc["cohesion"] = {"surface_tension_Npm": spec.surface_tension_Npm,
                            "contact_angle_deg": spec.contact_angle_deg,
                            "bridge_volume_m3": wet.bridge_volume(spec.W, d), "walls": False}
+        if spec.bridge_formation != "reach":  # (the scenes of "reach" layers as before)
+            doc["cohesion"]["formation"] = spec.bridge_formation
     doc["walls"] = walls
     g = tilted_gravity(wet.STANDARD_GRAVITY_MPS2, theta_deg)
     doc["gravity"] = {"vector_mps2": [float(v) for v in g]}

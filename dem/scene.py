@@ -29,6 +29,7 @@ SI units throughout. A scene declares what the physics is; nothing else runs::
     contact_angle_deg = 0.0
     bridge_volume_m3 = 1e-9     # dem.wet.bridge_volume(W, ...) from a water content
     walls = true                # bridges to the walls too
+    formation = "reach"         # or "contact": a bridge forms on contact, breaks beyond rupture
 
     [[walls]]
     type = "plane"              # point_m, normal (into the domain)
@@ -194,8 +195,12 @@ class Cohesion:
     surface_tension_Npm [N/m], contact_angle_deg [deg], bridge_volume_m3 [m3] (one volume for
     every bridge: dem.wet.bridge_volume maps a water content to it); rupture_distance_m =
     (1 + theta / 2) V^(1/3) unless given; walls: bridges to the walls too (default true).
-    A bridge acts whenever the gap is below the rupture distance (it forms within reach, not
-    only on contact; no hysteresis), with its volume fixed (no redistribution).
+    formation: "reach" (default): a bridge acts whenever the gap is below the rupture
+    distance, whether or not the grains ever touched; "contact": a bridge forms when two
+    grains touch and breaks when they part beyond the rupture distance (Lian et al. 1993; the
+    hysteresis of a real bridge; needs friction: the bridges' state is kept with the springs).
+    The bridges to the walls act within reach in both. A bridge keeps its volume (no
+    redistribution of liquid).
     """
 
     surface_tension_Npm: float
@@ -203,6 +208,7 @@ class Cohesion:
     bridge_volume_m3: float
     rupture_distance_m: float
     walls: bool = True
+    formation: str = "reach"
 
     @property
     def contact_angle_rad(self) -> float:
@@ -402,7 +408,7 @@ def parse_scene(doc: dict, source: str = "", where: str = "scene") -> Scene:
     if "cohesion" in doc:
         h = doc["cohesion"]
         _only(h, {"surface_tension_Npm", "contact_angle_deg", "bridge_volume_m3",
-                  "rupture_distance_m", "walls"}, "cohesion")
+                  "rupture_distance_m", "walls", "formation"}, "cohesion")
         gam = _req(h, "surface_tension_Npm", "cohesion", positive=True)
         ang = _val(h.get("contact_angle_deg", 0.0), "cohesion.contact_angle_deg", nonneg=True)
         if ang >= 90:
@@ -414,7 +420,14 @@ def parse_scene(doc: dict, source: str = "", where: str = "scene") -> Scene:
         to_walls = h.get("walls", True)
         if not isinstance(to_walls, bool):
             raise SceneError(f"cohesion.walls: expected true or false, got {to_walls!r}")
-        cohesion = Cohesion(gam, ang, vol, rup, to_walls)
+        formation = h.get("formation", "reach")
+        if formation not in ("reach", "contact"):
+            raise SceneError(f"cohesion.formation: expected 'reach' or 'contact', got "
+                             f"{formation!r}")
+        if formation == "contact" and "friction" not in doc:
+            raise SceneError("cohesion.formation = 'contact' needs [friction] (the bridges' "
+                             "state is kept with the contact springs)")
+        cohesion = Cohesion(gam, ang, vol, rup, to_walls, formation)
 
     walls = []
     for i, w in enumerate(doc.get("walls", [])):

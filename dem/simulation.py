@@ -162,11 +162,20 @@ class Simulation:
         self.bridged = (self.half and self.friction and self.cohesion
                         and scene.cohesion.rupture_distance_m > 0.0)
         c = scene.cohesion
+        # bridges that form on contact (and break beyond the rupture distance) are a state
+        # of each pair, kept with the springs on the half list
+        self.on_contact = self.cohesion and c.formation == "contact"
+        if self.on_contact and not self.bridged:
+            raise ValueError(
+                "cohesion.formation = 'contact' needs friction and the half list (a scene "
+                "with [friction], particles reordered by cell): the frictionless and "
+                "full-list capillary kernels keep no bridge state; use formation = 'reach'")
         # the friction kernel's bridge arguments (rupture [m], gamma cos(theta) [N/m], volume
-        # [m3]); zeros: dry
+        # [m3], bridges on contact); zeros: dry
         self.bridge_args = ((c.rupture_distance_m, c.surface_tension_Npm
-                             * math.cos(c.contact_angle_rad), c.bridge_volume_m3)
-                            if self.bridged else (0.0, 0.0, 0.0))
+                             * math.cos(c.contact_angle_rad), c.bridge_volume_m3,
+                             self.on_contact)
+                            if self.bridged else (0.0, 0.0, 0.0, False))
         self._alloc(x_ref)
 
     # -- arrays --------------------------------------------------------------------------
@@ -256,6 +265,7 @@ class Simulation:
         old_start = self.start
         old_nbr_ids = s.ids[self.nbr] if self.friction and len(self.nbr) else None
         old_hist = self.history_full() if old_nbr_ids is not None else None
+        old_bridges = self.bridges_full() if old_nbr_ids is not None else None
         old_row = np.arange(s.n)
         if self.reorder:
             order = np.concatenate([ci, np.nonzero(~act)[0]]) if not act.all() else ci
@@ -278,10 +288,14 @@ class Simulation:
             if over <= self.row_cap:
                 break
             self.row_cap = int(over) + 16
+        bridges = np.zeros(len(nbr), np.uint8) if self.on_contact else None
         if self.friction:
             if old_hist is not None and len(old_hist):
                 hist = K._remap_history(old_start, old_nbr_ids, old_hist, old_row, start,
                                         s.ids[nbr])
+                if old_bridges is not None:
+                    bridges = self._remap_bridges(old_start, old_nbr_ids, old_bridges,
+                                                  old_row, start, s.ids[nbr])
             else:
                 hist = np.zeros((len(nbr), 3))
         self.start, self.nbr = start, nbr
@@ -289,7 +303,7 @@ class Simulation:
             # chunks: the rows of each layer of cells across the major axis (contiguous)
             self._set_half(cs[::int(np.prod(ncell)) // int(ncell[major])], pos)
         if self.friction:
-            self.set_history_full(hist)
+            self.set_history_full(hist, bridges)
         if self.n_walls:
             cand = self._wall_candidates(act, pos)
             if self.friction:
@@ -330,18 +344,40 @@ class Simulation:
             return self.hist
         if not len(self.nbr):
             return np.zeros((0, 3))
-        springs = np.where(self.hvalid[:, None] == 1, self.hist_h, 0.0)
+        springs = np.where((self.hvalid[:, None] & K.friction._SPRING) != 0, self.hist_h, 0.0)
         return K._half_to_full_hist(self.start, self.nbr, self.hstart, self.hnbr, springs)
 
-    def set_history_full(self, hist: np.ndarray):
-        """Set the springs from the full-list form (:meth:`history_full`)."""
+    def bridges_full(self) -> np.ndarray:
+        """With bridges that form on contact: which entries of the full list hold a bridge,
+        (M,) uint8 (checkpoints store this form with the springs); otherwise None."""
+        if not self.on_contact:
+            return None
+        if not len(self.nbr):
+            return np.zeros(0, np.uint8)
+        flag = np.zeros((len(self.hvalid), 3))
+        flag[:, 0] = (self.hvalid & K.friction._BRIDGE) != 0
+        full = K._half_to_full_hist(self.start, self.nbr, self.hstart, self.hnbr, flag)
+        return (full[:, 0] != 0).astype(np.uint8)
+
+    def set_history_full(self, hist: np.ndarray, bridges: np.ndarray | None = None):
+        """Set the springs (and, with bridges that form on contact, which pairs hold one)
+        from the full-list form (:meth:`history_full`, :meth:`bridges_full`)."""
         if self.half:
             self.hist_h = np.ascontiguousarray(hist[self.hsrc]) if len(self.hsrc) else \
                 np.zeros((0, 3))
             # every stored spring is valid (zero where there is none; _half_rows_friction)
             self.hvalid = np.ones(len(self.hist_h), np.uint8)
+            if bridges is not None and len(self.hsrc):
+                self.hvalid |= (bridges[self.hsrc] != 0).astype(np.uint8) * K.friction._BRIDGE
         else:
             self.hist = hist
+
+    def _remap_bridges(self, old_start, old_nbr_ids, old_bridges, old_row, start, nbr_ids):
+        """Carry the bridges' state over to a rebuilt list (as the springs, by neighbour id)."""
+        flag = np.zeros((len(old_bridges), 3))
+        flag[:, 0] = old_bridges
+        out = K._remap_history(old_start, old_nbr_ids, flag, old_row, start, nbr_ids)
+        return (out[:, 0] != 0).astype(np.uint8)
 
     def _half_groups(self) -> np.ndarray:
         """(2, T+1): for each phase, which of its chunks each of T tasks takes, by equal

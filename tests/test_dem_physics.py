@@ -226,7 +226,7 @@ def test_half_list_friction_follows_the_full_list(rng, law, wet):
 
 
 @pytest.mark.parametrize("big", [False, True], ids=["packing", "big-sphere"])
-@pytest.mark.parametrize("wet", [False, True], ids=["dry", "wet"])
+@pytest.mark.parametrize("wet", [None, "reach", "contact"], ids=["dry", "wet", "wet-contact"])
 @pytest.mark.parametrize("law", ["hooke", "hertz"])
 def test_blocked_friction_pass_equals_the_row_by_row_one(rng, law, wet, big):
     """The production half-list friction pass works in blocks of contacts (gather, one
@@ -234,7 +234,8 @@ def test_blocked_friction_pass_equals_the_row_by_row_one(rng, law, wet, big):
     (_pair_forces_half_friction_rows). On a spinning polydisperse packing with springs from
     200 steps, and around a sphere 8 d across whose row is longer than a block (the fallback
     to the row kernel): dry, forces, torques, springs and overlaps are the same bit for bit;
-    wet, the bridges are summed in another order within a row: the same to 1e-12."""
+    wet, the bridges are summed in another order within a row: the same to 1e-12 (bridges
+    within reach, and bridges formed on contact: the same bridges held)."""
     g = np.stack(np.meshgrid(*[np.arange(14)] * 3, indexing="ij"), -1).reshape(-1, 3)
     x = (g + 0.5) * 0.95 * D + rng.uniform(-0.01, 0.01, g.shape) * D
     c, rb = x.mean(0), 4.0 * D
@@ -245,8 +246,8 @@ def test_blocked_friction_pass_equals_the_row_by_row_one(rng, law, wet, big):
     if big:
         r[0] = rb
     m = RHO * 4 / 3 * math.pi * r**3
-    coh = ({"surface_tension_Npm": 0.072, "contact_angle_deg": 10.0, "bridge_volume_m3": 2e-9}
-           if wet else None)
+    coh = ({"surface_tension_Npm": 0.072, "contact_angle_deg": 10.0, "bridge_volume_m3": 2e-9,
+            "formation": wet} if wet else None)
     sc = scene(law=law, e=0.8, dtf=0.02, friction={"mu_pp": 0.5, "mu_pw": 0.5}, cohesion=coh)
     st = State.new(x, r, m, v=rng.normal(0, 0.3, (n, 3)))
     st.w[:] = rng.normal(0, 100.0, (n, 3))
@@ -265,10 +266,12 @@ def test_blocked_friction_pass_equals_the_row_by_row_one(rng, law, wet, big):
                sim.hnbr, sim.damp, sim.reff, sim.law, sim.kn, sim.estar,
                fr.tangential_stiffness_ratio, fr.mu_pp, sim.dt, sim.chunk, sim._half_groups(),
                sim.hcap, h, val, f, tq, mo, *sim.bridge_args)
-        return f, tq, mo, np.where(val[:, None] == 1, h, 0.0), val
+        return f, tq, mo, np.where((val[:, None] & 1) != 0, h, 0.0), val
 
     blocked, rows = run(K._pair_forces_half_friction), run(K._pair_forces_half_friction_rows)
-    assert rows[4].sum() > n / 3  # contacts with springs
+    if wet == "contact":  # bridges held without contact, and pairs within reach without one
+        assert ((rows[4] & 2) & ~(rows[4] & 1)).sum() > 0
+    assert (rows[4] & 1).sum() > n / 3  # contacts with springs
     assert (np.abs(rows[3]).max(axis=1) > 0).sum() > n / 3
     for name, a, b in zip(("f", "tq", "maxov", "springs", "valid"), blocked, rows, strict=True):
         if wet and name in ("f", "tq"):

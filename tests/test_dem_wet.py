@@ -11,6 +11,8 @@
   half slide; a triangle of touching spheres has such modes too, in 3-D) and move below that
   angle: that is checked as well.
 - Two wet spheres drawn apart keep a bridge until the rupture distance and none beyond it.
+  With bridges that form on contact (Lian et al. 1993), spheres that never touched feel none,
+  even within that distance; once they have touched, the bridge holds to it.
 - A column of spheres hangs from a glued one as long as the weight below the top bridge is less
   than the bridge force at contact, 2 pi R gamma cos(theta) (Willett et al. 2000, Eq. 13).
 """
@@ -139,6 +141,106 @@ def test_two_wet_spheres_drawn_apart_break_at_the_rupture_distance():
     assert np.all(np.diff(speeds[inside]) < 0)  # pulled back all the way to the rupture
     assert np.ptp(speeds[beyond][1:]) == 0.0  # nothing acts beyond it
     assert sim.state.x[np.argmax(sim.state.kind == FIXED), 0] == 0.0  # the glued one stays
+
+
+def _pair_run(formation, gap, speed, steps=None):
+    """A glued sphere and a free one at ``gap`` [m] on the x axis moving at ``speed`` [m/s]
+    (bridges of the given formation, no gravity): the gaps and speeds, step by step."""
+    coh = {"surface_tension_Npm": 0.072, "bridge_volume_m3": 1e-2 * R**3,
+           "formation": formation}
+    sc = _scene(g=(0, 0, 0), cohesion=coh, walls=[], mu_pp=0.0, mu_pw=0.0, kn=2e5, dtf=0.01)
+    rup = sc.cohesion.rupture_distance_m
+    x = np.array([[0, 0, 0], [D + gap * rup, 0, 0]], float)
+    v = np.array([[0, 0, 0], [speed, 0, 0]], float)
+    sim = Simulation(sc, State.new(x, np.full(2, R), np.full(2, M), v=v, kind=[FIXED, 0]),
+                     skin=0.05 * D)
+    gaps, speeds = [], []
+
+    def cb(s):
+        i = int(np.argmax(s.state.kind != FIXED))
+        gaps.append(float(np.linalg.norm(s.state.x[i] - s.state.x[1 - i])) - D)
+        speeds.append(float(s.state.v[i, 0]))
+        return gaps[-1] > 3 * rup
+
+    sim.run(steps or 10**6, cb, 1)
+    return np.array(gaps) / rup, np.array(speeds), sim
+
+
+def test_a_bridge_that_forms_on_contact_needs_the_grains_to_touch_first():
+    """Two spheres half a rupture distance apart: with bridges that form within reach the
+    free one, moving away, is pulled back until the rupture distance; with bridges that form
+    on contact it has never touched the other and moves on at its speed. Thrown at the glued
+    one instead, it meets no pull until they touch; after the bounce the bridge holds it back
+    until the rupture distance, and nothing acts beyond (Lian et al. 1993)."""
+    gaps, speeds, _ = _pair_run("reach", 0.5, 0.05)
+    assert np.all(np.diff(speeds[gaps < 0.999]) < 0)
+    gaps, speeds, sim = _pair_run("contact", 0.5, 0.05)
+    assert np.all(speeds == 0.05)
+    assert not np.any(sim.hvalid)  # no bridge, no spring
+    gaps, speeds, _ = _pair_run("contact", 0.5, -0.2)
+    touched = np.nonzero(gaps < 0)[0]
+    assert len(touched) > 5
+    before = slice(0, touched[0])
+    assert np.all(speeds[before] == -0.2)  # no pull on the way in
+    after = np.arange(touched[-1] + 1, len(gaps))
+    held = after[gaps[after] < 0.999]
+    free = after[gaps[after] > 1.001]
+    assert speeds[held[0]] > 0 and len(held) > 10 and len(free) > 10
+    assert np.all(np.diff(speeds[held]) < 0)  # held back all the way to the rupture
+    assert np.ptp(speeds[free][1:]) == 0.0 and speeds[free[-1]] > 0  # then free
+
+
+def test_bridge_formation_is_checked_where_it_is_declared():
+    from dem.scene import SceneError
+
+    coh = {"surface_tension_Npm": 0.072, "bridge_volume_m3": 1e-9}
+    with pytest.raises(SceneError, match="cohesion.formation: expected 'reach' or 'contact', "
+                                         "got 'touch'"):
+        _scene(cohesion={**coh, "formation": "touch"})
+    doc = {"particles": {"diameter_m": D, "density_kgpm3": RHO, "count": 1},
+           "contact": {"law": "hooke", "stiffness_Npm": 2e5, "restitution": 0.5},
+           "cohesion": {**coh, "formation": "contact"}, "time": {"dt_s": 1e-5}}
+    with pytest.raises(SceneError, match=r"formation = 'contact' needs \[friction\]"):
+        parse_scene(doc, repr(doc))
+    sc = _scene(cohesion={**coh, "formation": "contact"})
+    st = State.new(np.array([[0, 0, R], [D, 0, R]]), np.full(2, R), np.full(2, M))
+    with pytest.raises(ValueError, match="needs friction and the half list"):
+        Simulation(sc, st, reorder=False)
+
+
+def test_bridges_formed_on_contact_survive_rebuilds_and_checkpoints(tmp_path, rng):
+    """A wet packing whose bridges form on contact, shaken apart a little (many pairs stretch
+    their bridges without touching, the lists are rebuilt): run on from a checkpoint, it is the
+    uninterrupted run bit for bit, bridges and springs included."""
+    from dem.checkpoint import load_checkpoint, save_checkpoint
+
+    n = 125
+    g = np.stack(np.meshgrid(*[np.arange(5)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    x = (g + 0.5) * 0.99 * D
+    r = R * (1 - 0.05 * rng.uniform(0, 1, n))
+    m = RHO * 4 / 3 * math.pi * r**3
+    coh = {"surface_tension_Npm": 0.072, "bridge_volume_m3": 1e-2 * R**3,
+           "formation": "contact"}
+    sc = _scene(g=(0, 0, 0), cohesion=coh, walls=[], kn=2e5, dtf=0.02)
+    sim = Simulation(sc, State.new(x, r, m, v=rng.normal(0, 0.02, (n, 3))), skin=0.01 * D)
+    sim.run(400)
+    path = save_checkpoint(tmp_path / "c.npz", sim)
+    sim.run(400)
+    back = load_checkpoint(path, sc, skin=0.01 * D)
+    back.run(400)
+    assert sim.n_rebuilds > 2
+    for a in ("x", "v", "w"):
+        np.testing.assert_array_equal(getattr(back.state, a), getattr(sim.state, a))
+    np.testing.assert_array_equal(back.hvalid, sim.hvalid)
+    np.testing.assert_array_equal(back.bridges_full(), sim.bridges_full())
+    # bridges that hold without contact: the state the pairs carry
+    s = sim.state
+    rows = np.repeat(np.arange(n), np.diff(sim.hstart))
+    dist = np.linalg.norm(s.x[sim.hnbr] - s.x[rows], axis=1)
+    apart = dist > s.r[rows] + s.r[sim.hnbr]
+    bridged = (sim.hvalid & 2) != 0
+    assert (bridged & apart).sum() > 10
+    assert (~bridged & (dist < s.r[rows] + s.r[sim.hnbr] + sim.bridge_args[0])).sum() > 0
 
 
 @pytest.mark.parametrize("n,holds", [(4, True), (5, False)])

@@ -16,11 +16,28 @@ from ..config import NJIT, NJIT_PARALLEL
 from .cells import _U, _geo_normal, _pair_geometry
 from .laws import _capillary_pair, _half_normal, _normal_force, _normal_stiffness, _tangential
 
+#: the flags of a half-list entry (valid[p]): a spring is stored; a liquid bridge holds
+#: (bridges that form on contact only)
+_SPRING = np.uint8(1)
+_BRIDGE = np.uint8(2)
+
+
+@njit(**NJIT)
+def _bond_update(valid, p, touch, within):
+    """A bridge that forms on contact (Lian et al. 1993): entry p is bridged when its spheres
+    touch, or when it was bridged and is still within the rupture distance; it breaks
+    beyond. Clears the spring flag of an entry out of contact. Returns whether it is
+    bridged."""
+    vp = valid[p]
+    bonded = touch or (within and (vp & _BRIDGE) != 0)
+    valid[p] = (vp & _SPRING if touch else np.uint8(0)) | (_BRIDGE if bonded else np.uint8(0))
+    return bonded
+
 
 @njit(**NJIT)
 def _half_rows_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar, kt_ratio,
                         mu, dt, hist, valid, f, tq, maxov, i0, i1, buf, geo, rupture, gc,
-                        volume):
+                        volume, on_contact):
     """Rows i0..i1-1 of the half list with Cundall-Strack friction (the pair terms of
     _pair_forces_friction, computed once: j gets -F and the torque l_j (n x F_t), n from i to
     j). hist: (Mh, 3), i relative to j, holds an entry's spring where valid[p] (uint8) is 1;
@@ -29,9 +46,13 @@ def _half_rows_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, es
     cost a fifth of the kernel's time). buf, geo: scratch as in _half_rows.
 
     With liquid bridges (``rupture`` > 0 [m]; ``gc`` = gamma cos(theta) [N/m], ``volume``
-    [m3]) the entries within the rupture distance are collected too and get the bridge force
-    of _half_rows_capillary in the same pass (the contact and friction terms only where the
-    spheres touch); ``rupture`` = 0: dry, the entries in contact only, as before."""
+    [m3]) the bridged entries are collected too and get the bridge force of
+    _half_rows_capillary in the same pass (the contact and friction terms only where the
+    spheres touch); ``rupture`` = 0: dry, the entries in contact only, as before. Bridged:
+    every entry within the rupture distance; with ``on_contact``, only those whose spheres
+    touch or whose bridge formed at an earlier contact and has not broken since (Lian et al.
+    1993: a bridge forms on contact and breaks beyond the rupture distance). valid[p] holds
+    the two flags: bit 0 the spring, bit 1 the bridge (on_contact only)."""
     for ii in range(i0, i1):
         i = _U(ii)
         xi0 = x[i, 0]
@@ -47,14 +68,17 @@ def _half_rows_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, es
             rs = ri + r[j]
             dd = d0 * d0 + d1 * d1 + d2 * d2
             touch = dd < rs * rs
-            valid[p] &= np.uint8(touch)
+            reach = rs + rupture
             buf[c] = p
             geo[c, 0] = d0
             geo[c, 1] = d1
             geo[c, 2] = d2
             geo[c, 3] = rs
-            reach = rs + rupture
-            c += _U(dd < reach * reach)
+            if on_contact:
+                c += _U(_bond_update(valid, p, touch, dd < reach * reach))
+            else:
+                valid[p] &= np.uint8(touch)
+                c += _U(dd < reach * reach)
         f0 = 0.0
         f1 = 0.0
         f2 = 0.0
@@ -98,7 +122,7 @@ def _half_rows_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, es
             vc0 = v[i, 0] - v[j, 0] + (a1 * n2 - a2 * n1)
             vc1 = v[i, 1] - v[j, 1] + (a2 * n0 - a0 * n2)
             vc2 = v[i, 2] - v[j, 2] + (a0 * n1 - a1 * n0)
-            if valid[p]:
+            if valid[p] & _SPRING:
                 h0 = hist[p, 0]
                 h1 = hist[p, 1]
                 h2 = hist[p, 2]
@@ -106,7 +130,7 @@ def _half_rows_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, es
                 h0 = 0.0
                 h1 = 0.0
                 h2 = 0.0
-                valid[p] = 1
+                valid[p] |= _SPRING
             ft0, ft1, ft2, s0, s1, s2 = _tangential(vc0, vc1, vc2, n0, n1, n2, h0, h1, h2, fn,
                                                     kt_ratio * s_n, eta_t, mu, dt)
             hist[p, 0] = s0
@@ -242,7 +266,8 @@ def _block_bridges(GB, nb, gc, volume):
 @njit(**NJIT)
 def _half_rows_friction_blocked(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar,
                                 kt_ratio, mu, dt, hist, valid, f, tq, maxov, i0, i1, G, P, J,
-                                GB, PB, JB, RI, RE, REB, buf, geo, rupture, gc, volume):
+                                GB, PB, JB, RI, RE, REB, buf, geo, rupture, gc, volume,
+                                on_contact):
     """Rows i0..i1-1 of the half list with friction (and bridges where ``rupture`` > 0), in
     blocks of up to _BLOCK contacts and _BLOCK bridges: (1) the rows' entries are scanned as
     in _half_rows_friction (contacts into G, P, J; bridges between spheres that do not touch
@@ -277,7 +302,6 @@ def _half_rows_friction_blocked(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law
                 rs = ri + r[j]
                 dd = d0 * d0 + d1 * d1 + d2 * d2
                 touch = dd < rs * rs
-                valid[p] &= np.uint8(touch)
                 P[nc] = p
                 J[nc] = j
                 G[_D0 + nc] = d0
@@ -293,7 +317,14 @@ def _half_rows_friction_blocked(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law
                     GB[_B_D2 + nb] = d2
                     GB[_B_RS + nb] = rs
                     reach = rs + rupture
-                    nb += _U(dd < reach * reach) - _U(touch)  # touching: with the contact
+                    within = dd < reach * reach
+                    if on_contact:
+                        within = _bond_update(valid, p, touch, within)
+                    else:
+                        valid[p] &= np.uint8(touch)
+                    nb += _U(within) - _U(touch)  # touching: with the contact
+                else:
+                    valid[p] &= np.uint8(touch)
             RI[nr] = i
             RE[nr] = nc
             REB[nr] = nb
@@ -302,7 +333,7 @@ def _half_rows_friction_blocked(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law
         if nr == 0:  # a row longer than a block
             _half_rows_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar,
                                 kt_ratio, mu, dt, hist, valid, f, tq, maxov, ii, ii + 1, buf,
-                                geo, rupture, gc, volume)
+                                geo, rupture, gc, volume, on_contact)
             ii += 1
             continue
         # (2) gather
@@ -323,7 +354,7 @@ def _half_rows_friction_blocked(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law
                 G[_WJ2 + k] = w[j, 2]
                 G[_RI + k] = r[i]
                 G[_RJ + k] = r[j]
-                if valid[p]:
+                if valid[p] & _SPRING:
                     G[_H0 + k] = hist[p, 0]
                     G[_H1 + k] = hist[p, 1]
                     G[_H2 + k] = hist[p, 2]
@@ -369,7 +400,7 @@ def _half_rows_friction_blocked(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law
             for k in range(k0, RE[q]):
                 p = P[k]
                 j = J[k]
-                valid[p] = 1
+                valid[p] |= _SPRING
                 hist[p, 0] = G[_S0 + k]
                 hist[p, 1] = G[_S1 + k]
                 hist[p, 2] = G[_S2 + k]
@@ -409,13 +440,14 @@ def _half_rows_friction_blocked(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law
 @njit(**NJIT_PARALLEL)
 def _pair_forces_half_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar,
                                kt_ratio, mu, dt, chunk, groups, cap, hist, valid, f, tq,
-                               maxov, rupture, gc, volume):
+                               maxov, rupture, gc, volume, on_contact):
     """Normal and Cundall-Strack forces and torques from the half list (chunks and groups as
     in _pair_forces_half); f, tq and maxov are overwritten, hist (Mh, 3) and valid (Mh,)
     updated (see _half_rows_friction), in blocks (_half_rows_friction_blocked). ``rupture``
     > 0 [m]: the liquid bridges in the same pass (gamma cos(theta) = ``gc`` [N/m], bridge
-    ``volume`` [m3]); 0: dry. Dry, the same results bit for bit as
-    _pair_forces_half_friction_rows (the reference: row by row)."""
+    ``volume`` [m3]; ``on_contact``: bridges form on contact, see _half_rows_friction); 0:
+    dry. Dry, the same results bit for bit as _pair_forces_half_friction_rows (the reference:
+    row by row)."""
     n = x.shape[0]
     for i in prange(n):
         for c in range(3):
@@ -441,13 +473,13 @@ def _pair_forces_half_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law,
                 _half_rows_friction_blocked(
                     x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar, kt_ratio, mu,
                     dt, hist, valid, f, tq, maxov, chunk[c], chunk[c + 1], G, P, J, GB, PB, JB,
-                    RI, RE, REB, buf, geo, rupture, gc, volume)
+                    RI, RE, REB, buf, geo, rupture, gc, volume, on_contact)
 
 
 @njit(**NJIT_PARALLEL)
 def _pair_forces_half_friction_rows(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn,
                                     estar, kt_ratio, mu, dt, chunk, groups, cap, hist, valid,
-                                    f, tq, maxov, rupture, gc, volume):
+                                    f, tq, maxov, rupture, gc, volume, on_contact):
     """The reference of _pair_forces_half_friction: the same pass row by row
     (_half_rows_friction), without blocks; f, tq and maxov are overwritten, hist (Mh, 3) and
     valid (Mh,) updated. ``rupture`` > 0 [m]: the liquid bridges in the same
@@ -467,7 +499,8 @@ def _pair_forces_half_friction_rows(x, v, w, r, inv2r, hstart, hnbr, damp, reff,
                 c = 2 * k + phase
                 _half_rows_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn,
                                     estar, kt_ratio, mu, dt, hist, valid, f, tq, maxov,
-                                    chunk[c], chunk[c + 1], buf, geo, rupture, gc, volume)
+                                    chunk[c], chunk[c + 1], buf, geo, rupture, gc, volume,
+                                    on_contact)
 
 
 @njit(**NJIT_PARALLEL)
