@@ -4,13 +4,14 @@ time step, with the wall time of each test (accuracy against run time).
 The quasi-static limit is what the lab measures (it tilts slowly); a DEM tilt is a ramp of
 gravity's direction at a rate, and a faster ramp overshoots. The layer: dem.layer.LayerSpec's
 default (16 x 12 grains, 6.4 thick, W = 0.0069, seed 1; Bond number
-6.7, the ``wet`` campaign preset's), prepared once; each test starts from it at
+8.0 and bridges that form on contact, the ``wet`` campaign preset's), prepared once; each test starts from it at
 ``--start`` deg. Tests run as separate processes, ``--jobs`` at a time (2: both cores of the
 machine this ran on busy, as a campaign keeps them).
 
     python benchmarks/tilt_convergence.py [--rates 20,10,5,2.5] [--dts 0.1,0.05,0.025]
+        [--bond 8.0] [--formation contact|reach] [--name tilt_convergence]
 
-Prints a table and writes reports/benchmarks/tilt_convergence.{json,png} (with the CPU model).
+Prints a table and writes reports/benchmarks/NAME.{json,png} (with the CPU model).
 """
 
 from __future__ import annotations
@@ -32,8 +33,8 @@ def _one(job):
     from dem.layer import LayerSpec, prepare_layer, tilt_test
 
     numba.set_num_threads(1)
-    W, seed, rate, dtf, start, work, bond, prep_dt = job
-    spec = LayerSpec(W=W, seed=seed, dt_fraction=prep_dt, bond=bond)
+    W, seed, rate, dtf, start, work, bond, prep_dt, formation = job
+    spec = LayerSpec(W=W, seed=seed, dt_fraction=prep_dt, bond=bond, bridge_formation=formation)
     layer = Path(work) / f"layer_dt{prep_dt:g}.npz"
     if not layer.exists():
         prepare_layer(spec, layer, threads=1)
@@ -54,8 +55,11 @@ def main(argv=None):
     ap.add_argument("--base-dt", type=float, default=0.05, help="dt fraction of the rate series")
     ap.add_argument("--base-rate", type=float, default=10.0, help="rate of the dt series")
     ap.add_argument("--start", type=float, default=50.0)
-    ap.add_argument("--bond", default="6.7",
-                    help="Bond number, or 'slab' (default: the wet campaign preset's 6.7)")
+    ap.add_argument("--bond", default="8.0",
+                    help="Bond number, or 'slab' (default: the wet campaign preset's 8.0)")
+    ap.add_argument("--formation", default="contact", choices=("contact", "reach"),
+                    help="how bridges form (default: the wet preset's, on contact)")
+    ap.add_argument("--name", default="tilt_convergence", help="name of the output files")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--work", type=Path, default=Path("/tmp/tilt_convergence"))
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "benchmarks")
@@ -63,18 +67,20 @@ def main(argv=None):
     from benchmarks.startup import cpu_model
     from dem.layer import LayerSpec
 
+    a.work = a.work / f"{a.formation}_bo{a.bond}_W{a.W:g}_s{a.seed}"  # layers cached per kind
     a.work.mkdir(parents=True, exist_ok=True)
     bond = a.bond if a.bond in ("slab", "grain") else float(a.bond)
     rates = [float(x) for x in a.rates.split(",")]
     dts = [float(x) for x in a.dts.split(",")]
     # the rate series on one layer; the dt series twice: on that same layer (the integration
     # error alone) and on a layer prepared with that dt (another packing: a realisation)
-    jobs = [(a.W, a.seed, r, a.base_dt, a.start, str(a.work), bond, a.base_dt) for r in rates]
-    jobs += [(a.W, a.seed, a.base_rate, d, a.start, str(a.work), bond, p) for d in dts
+    f = a.formation
+    jobs = [(a.W, a.seed, r, a.base_dt, a.start, str(a.work), bond, a.base_dt, f) for r in rates]
+    jobs += [(a.W, a.seed, a.base_rate, d, a.start, str(a.work), bond, p, f) for d in dts
              if d != a.base_dt for p in (a.base_dt, d)]
     # the layers first (one per dt), so that parallel tests do not prepare the same one twice
     with ProcessPoolExecutor(a.jobs) as ex:
-        list(ex.map(_prep, [(a.W, a.seed, d, str(a.work), bond)
+        list(ex.map(_prep, [(a.W, a.seed, d, str(a.work), bond, f)
                             for d in sorted(set(dts + [a.base_dt]))]))
         rows = list(ex.map(_one, jobs))
     slowest = min(rates)
@@ -83,7 +89,7 @@ def main(argv=None):
     for r in rows:
         r["minus_slowest_deg"] = r["theta_slip_deg"] - ref
     out = {"cpu": cpu_model(), "jobs": a.jobs, "W": a.W, "seed": a.seed, "start_deg": a.start,
-           "bond_number": LayerSpec(W=a.W, bond=bond).bond_number,
+           "bond_number": LayerSpec(W=a.W, bond=bond).bond_number, "bridge_formation": f,
            "layer": "dem.layer.LayerSpec default (16 x 12 x 6.4 d, d = 10 mm)", "rows": rows,
            "note": "the rate series shares one layer (prepared with the base dt); the dt series "
                    "runs on that layer and on a layer prepared with its own dt (another "
@@ -98,8 +104,8 @@ def main(argv=None):
     a.out.mkdir(parents=True, exist_ok=True)
     from labkit.atomic import atomic_write_text
 
-    atomic_write_text(a.out / "tilt_convergence.json", json.dumps(out, indent=1))
-    _plot(rows, a.base_dt, a.out / "tilt_convergence.png")
+    atomic_write_text(a.out / f"{a.name}.json", json.dumps(out, indent=1))
+    _plot(rows, a.base_dt, a.out / f"{a.name}.png")
 
 
 def _prep(job):
@@ -108,10 +114,11 @@ def _prep(job):
     from dem.layer import LayerSpec, prepare_layer
 
     numba.set_num_threads(1)
-    W, seed, dtf, work, bond = job
+    W, seed, dtf, work, bond, formation = job
     layer = Path(work) / f"layer_dt{dtf:g}.npz"
     if not layer.exists():
-        prepare_layer(LayerSpec(W=W, seed=seed, dt_fraction=dtf, bond=bond), layer, threads=1)
+        prepare_layer(LayerSpec(W=W, seed=seed, dt_fraction=dtf, bond=bond,
+                                bridge_formation=formation), layer, threads=1)
 
 
 def _plot(rows, base_dt, path):
