@@ -22,16 +22,18 @@ _SPRING = np.uint8(1)
 _BRIDGE = np.uint8(2)
 
 
-@njit(**NJIT)
+@njit(inline="always", **NJIT)
 def _bond_update(valid, p, touch, within):
     """A bridge that forms on contact (Lian et al. 1993): entry p is bridged when its spheres
     touch, or when it was bridged and is still within the rupture distance; it breaks
-    beyond. Clears the spring flag of an entry out of contact. Returns whether it is
-    bridged."""
+    beyond. Clears the spring flag of an entry out of contact. Returns 1 where bridged, else
+    0. (Bit operations, no branches, inlined by numba: with short-circuit logic and as a call
+    the scan of a wet layer's pass took 25 % longer than with bridges within reach.)"""
     vp = valid[p]
-    bonded = touch or (within and (vp & _BRIDGE) != 0)
-    valid[p] = (vp & _SPRING if touch else np.uint8(0)) | (_BRIDGE if bonded else np.uint8(0))
-    return bonded
+    t = np.uint8(touch)
+    b = t | (np.uint8(within) & (vp >> 1))  # (vp >> 1): the bridge bit
+    valid[p] = (vp & t) | (b << 1)
+    return b
 
 
 @njit(**NJIT)
@@ -319,10 +321,10 @@ def _half_rows_friction_blocked(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law
                     reach = rs + rupture
                     within = dd < reach * reach
                     if on_contact:
-                        within = _bond_update(valid, p, touch, within)
+                        nb += _U(_bond_update(valid, p, touch, within)) - _U(touch)
                     else:
                         valid[p] &= np.uint8(touch)
-                    nb += _U(within) - _U(touch)  # touching: with the contact
+                        nb += _U(within) - _U(touch)  # touching: with the contact
                 else:
                     valid[p] &= np.uint8(touch)
             RI[nr] = i
