@@ -233,6 +233,8 @@ class Simulation:
         if self.bridged:
             out["fused"] = ("_pair_forces_half_friction also computes the liquid bridges between "
                             "particles, in one pass")
+            out["bridges"] = ("form on contact, break beyond the rupture distance (a state per "
+                              "pair)" if self.on_contact else "act within the rupture distance")
         return out
 
     def rebuild(self, at=None):
