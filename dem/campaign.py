@@ -352,6 +352,19 @@ def run_campaign(preset, out_dir, scheduler: str | None = None, n_workers: int |
     (out / "dem" / "shots").mkdir(parents=True, exist_ok=True)
     (out / "waveforms").mkdir(parents=True, exist_ok=True)
     plan_d = plan.to_dict()
+    old_plan = out / "dem" / "plan.json"
+    if old_plan.exists():  # a resume: only of the same plan (its layers and shots are reused)
+        before = json.loads(old_plan.read_text())
+        before.pop("preset", None)
+        now = json.loads(json.dumps(plan_d))  # (tuples as lists, as the file has them)
+        keys = sorted(k for k in set(before) | set(now) if before.get(k) != now.get(k))
+        keys += sorted(f"layer.{k}" for k in set(before.get("layer", {})) |
+                       set(now.get("layer", {}))
+                       if before.get("layer", {}).get(k) != now.get("layer", {}).get(k))
+        if keys:
+            raise ValueError(f"{old_plan}: {out} holds a campaign of another plan (differs in "
+                             f"{', '.join(k for k in keys if k != 'layer')}); a rerun only "
+                             "resumes the same plan: give another --out")
     atomic_json(out / "dem" / "plan.json", {"preset": preset_name, **plan_d})
     t0 = time.perf_counter()
     failed = []

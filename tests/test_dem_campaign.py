@@ -136,6 +136,27 @@ def test_quick_campaign_resumes_without_rerunning_from_the_cli(quick_campaign, c
     assert "theta_m: the tilt tests" in page and "Smoke-test preset" in page
 
 
+def test_a_rerun_with_another_plan_is_refused_and_names_what_differs(quick_campaign, capsys,
+                                                                     tmp_path):
+    """A campaign folder resumes only its own plan: its layers and shots would otherwise be
+    reused for another one (here the Bond number and how bridges form)."""
+    from dem.cli import main as dem_main
+
+    out, _ = quick_campaign
+    text = (Path(__file__).resolve().parents[1] / "dem" / "presets" / "wet_quick.toml").read_text()
+    assert 'bridge_formation = "contact"' in text and "bond = 3.5" in text
+    other = tmp_path / "other.toml"
+    other.write_text(text.replace("bond = 3.5", "bond = 4.0")
+                     .replace('bridge_formation = "contact"', 'bridge_formation = "reach"'))
+    plan_before = (out / "dem" / "plan.json").read_text()
+    assert dem_main(["campaign", "--preset", str(other), "--out", str(out), "--workers", "1",
+                     "--quiet"]) != 0
+    err = capsys.readouterr().err
+    assert "holds a campaign of another plan" in err
+    assert "layer.bond" in err and "layer.bridge_formation" in err and "another --out" in err
+    assert (out / "dem" / "plan.json").read_text() == plan_before
+
+
 def test_tilt_test_integrates_the_same_layer_with_another_dt(quick_campaign, tmp_path):
     """tilt_test(dt_fraction=) (benchmarks/tilt_convergence.py) runs the layer as poured with
     another time step: half the dt, twice the steps over the same angles."""
