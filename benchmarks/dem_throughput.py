@@ -8,7 +8,8 @@ a bed settled with soft springs pops when switched to stiff ones). The bed is ca
 
 Timed: the impact phase (a 1 g sphere at 40 m/s onto the bed centre), ``--steps`` steps
 after 200 warm-up steps, dt = 3e-7 s, for each case and 1 and 2 threads; particle-steps per
-second per case, and the ratio to the bare Hooke scene.
+second per case, and the ratio to the bare Hooke scene. Cohesion: bridges within reach (the
+scene default), and in "+cohesion/contact" bridges that form on contact (the wet presets').
 
 With the ``bench`` extra (PyPI ``lammps[mpi]``), the same scene, bed and projectile are written
 as a LAMMPS input by dem.lammps and run on 1 and 2 MPI ranks in the same benchmark (same warm-up
@@ -65,6 +66,8 @@ def doc(count, law="hooke", kn=2e7, friction=False, cohesion=False, probes=False
     if cohesion:
         d["cohesion"] = {"surface_tension_Npm": 0.072, "contact_angle_deg": 0.0,
                          "bridge_volume_m3": 1e-10}
+        if cohesion == "contact":
+            d["cohesion"]["formation"] = "contact"
     if probes:
         d["probes"] = {"binned_peak": {"every": 10, "r_bins": 20, "z_bins": 11},
                        "energy": {"every": 100}}
@@ -91,6 +94,9 @@ CASES = {
     "hooke+cohesion": {"cohesion": True},
     "hooke+probes": {"probes": True},
     "hooke+friction+cohesion": {"friction": True, "cohesion": True},
+    # the same, with bridges that form on contact (the wet campaign presets' rule): only the
+    # pairs that touched hold one
+    "hooke+friction+cohesion/contact": {"friction": True, "cohesion": "contact"},
 }
 
 
