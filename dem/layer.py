@@ -4,10 +4,12 @@ test that measures theta_m, and an impact shot with the simulated accelerometer.
 The set-up (what the lab does, at DEM scale; see :class:`LayerSpec` for every number):
 
 - a layer of frictional grains (d = 10 mm, 1 g, 20 % dispersion) on a base of glued beads
-  (fixed particles, the lab's roughened base), poured dry into a box and then wetted: every
-  pair within the rupture distance gets a bridge of the volume :func:`dem.wet.bridge_volume`
-  gives for its water content W (a dry pour, then bridges switched on: a wet pour from the
-  lattice freezes it into a packing of ~0.3);
+  (fixed particles, the lab's roughened base), poured dry into a box and then wetted: bridges
+  of the volume :func:`dem.wet.bridge_volume` gives for its water content W, between every
+  pair within the rupture distance (``bridge_formation = "reach"``, the default) or, as the
+  wet campaign presets have it, at every contact, each then holding until its grains part
+  beyond the rupture distance (``"contact"``, Lian et al. 1993) (a dry pour, then bridges
+  switched on: a wet pour from the lattice freezes it into a packing of ~0.3);
 - tilted by turning gravity about y (+x downslope). A wet layer stands on its own, so for
   W > 0 the box's downslope wall is removed and the base runs on downslope: the layer can slip
   as a whole over it, as the lab's does on its base. A dry layer needs its container: for W = 0
@@ -17,10 +19,11 @@ The set-up (what the lab does, at DEM scale; see :class:`LayerSpec` for every nu
   angle is set by its cohesion against its own weight, c / (rho g h) ~ Bo d / h (Mohr-Coulomb):
   a 6 d layer with Bo = 110 is 12x stronger than the lab's 70-grain layer and hangs on its base
   at 89 deg. ``bond = "slab"`` (the default) keeps the lab's Bo d / h: Bo = 110 x (h/d) / 70
-  = 9.4 for 6 d, which gives theta_m = 84 deg at W = 0.0069 (measured), above the lab's 68.4:
-  the slab rule is right to ~30 % in cohesion, and near 90 deg the angle is steep in it.
-  ``bond = "grain"`` keeps Bo = 110; a number sets it (the ``wet`` campaign preset: 6.7,
-  calibrated on the lab's plateau angle).
+  = 9.4 for 6 d, which gives theta_m = 84 deg at W = 0.0069 with bridges within reach and 74.5
+  deg with bridges on contact (measured), above the lab's 68.4: the slab rule is right to ~30 %
+  in cohesion, and near 90 deg the angle is steep in it. ``bond = "grain"`` keeps Bo = 110; a
+  number sets it (the ``wet`` campaign preset: 8.0 with bridges on contact, calibrated on the
+  lab's plateau angle).
 
 Time and acceleration: the DEM's own (g = 9.80665 m/s2 in both, so the block model compares
 like with like); the accelerometer's record is written on the lab's clock, t_lab = t_dem
