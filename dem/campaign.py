@@ -357,14 +357,14 @@ def run_campaign(preset, out_dir, scheduler: str | None = None, n_workers: int |
         before = json.loads(old_plan.read_text())
         before.pop("preset", None)
         now = json.loads(json.dumps(plan_d))  # (tuples as lists, as the file has them)
-        keys = sorted(k for k in set(before) | set(now) if before.get(k) != now.get(k))
-        keys += sorted(f"layer.{k}" for k in set(before.get("layer", {})) |
-                       set(now.get("layer", {}))
-                       if before.get("layer", {}).get(k) != now.get("layer", {}).get(k))
+        keys = [k for k in sorted(set(before) | set(now))
+                if k != "layer" and before.get(k) != now.get(k)]
+        bl, nl = before.get("layer", {}), now.get("layer", {})
+        keys += [f"layer.{k}" for k in sorted(set(bl) | set(nl)) if bl.get(k) != nl.get(k)]
         if keys:
             raise ValueError(f"{old_plan}: {out} holds a campaign of another plan (differs in "
-                             f"{', '.join(k for k in keys if k != 'layer')}); a rerun only "
-                             "resumes the same plan: give another --out")
+                             f"{', '.join(keys)}); a rerun only resumes the same plan: give "
+                             "another --out")
     atomic_json(out / "dem" / "plan.json", {"preset": preset_name, **plan_d})
     t0 = time.perf_counter()
     failed = []

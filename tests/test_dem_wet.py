@@ -119,41 +119,28 @@ def test_bridged_spheres_free_to_turn_are_no_block():
 def test_two_wet_spheres_drawn_apart_break_at_the_rupture_distance():
     """A glued sphere and a free one leaving it at 0.05 m/s: the bridge slows it while the gap
     is below the rupture distance, and it moves freely beyond (no gravity)."""
-    coh = {"surface_tension_Npm": 0.072, "bridge_volume_m3": 1e-2 * R**3}
-    sc = _scene(g=(0, 0, 0), cohesion=coh, walls=[], mu_pp=0.0, mu_pw=0.0, kn=2e5, dtf=0.01)
-    rup = sc.cohesion.rupture_distance_m
-    x = np.array([[0, 0, 0], [D, 0, 0]], float)
-    v = np.array([[0, 0, 0], [0.05, 0, 0]], float)
-    st = State.new(x, np.full(2, R), np.full(2, M), v=v, kind=[FIXED, 0])
-    sim = Simulation(sc, st)
-    gaps, speeds = [], []
-
-    def cb(s):
-        i = int(np.argmax(s.state.kind != FIXED))
-        gaps.append(float(np.linalg.norm(s.state.x[i] - s.state.x[1 - i])) - D)
-        speeds.append(float(s.state.v[i, 0]))
-        return gaps[-1] > 3 * rup
-
-    sim.run(10**6, cb, 1)
-    gaps, speeds = np.array(gaps), np.array(speeds)
-    inside = gaps < rup * 0.999
-    beyond = gaps > rup * 1.001
+    gaps, speeds, sim = _pair_run(None, 0.0, 0.05, skin=None)
+    inside = gaps < 0.999  # gaps in rupture distances
+    beyond = gaps > 1.001
     assert np.all(np.diff(speeds[inside]) < 0)  # pulled back all the way to the rupture
     assert np.ptp(speeds[beyond][1:]) == 0.0  # nothing acts beyond it
     assert sim.state.x[np.argmax(sim.state.kind == FIXED), 0] == 0.0  # the glued one stays
 
 
-def _pair_run(formation, gap, speed, steps=None):
-    """A glued sphere and a free one at ``gap`` [m] on the x axis moving at ``speed`` [m/s]
-    (bridges of the given formation, no gravity): the gaps and speeds, step by step."""
-    coh = {"surface_tension_Npm": 0.072, "bridge_volume_m3": 1e-2 * R**3,
-           "formation": formation}
+def _pair_run(formation, gap, speed, steps=None, skin=0.05 * D):
+    """A glued sphere and a free one ``gap`` rupture distances apart on the x axis, moving at
+    ``speed`` [m/s] (bridges of the given formation, None: the scene default; no gravity): the
+    gaps [rupture distances] and speeds [m/s] step by step, and the simulation. ``skin`` [m]:
+    the neighbour list's (None: the engine's default)."""
+    coh = {"surface_tension_Npm": 0.072, "bridge_volume_m3": 1e-2 * R**3}
+    if formation is not None:
+        coh["formation"] = formation
     sc = _scene(g=(0, 0, 0), cohesion=coh, walls=[], mu_pp=0.0, mu_pw=0.0, kn=2e5, dtf=0.01)
     rup = sc.cohesion.rupture_distance_m
     x = np.array([[0, 0, 0], [D + gap * rup, 0, 0]], float)
     v = np.array([[0, 0, 0], [speed, 0, 0]], float)
-    sim = Simulation(sc, State.new(x, np.full(2, R), np.full(2, M), v=v, kind=[FIXED, 0]),
-                     skin=0.05 * D)
+    st = State.new(x, np.full(2, R), np.full(2, M), v=v, kind=[FIXED, 0])
+    sim = Simulation(sc, st) if skin is None else Simulation(sc, st, skin=skin)
     gaps, speeds = [], []
 
     def cb(s):
