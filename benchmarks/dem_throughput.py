@@ -203,6 +203,15 @@ def _section(bed: Path, a, cases, steps: int, warmup: int, run_lmp: bool):
     return rows, lmp_rows
 
 
+def _case_list(ap, flag: str, text: str) -> list[str]:
+    """The comma-separated case names of ``flag`` (empty: none), each one of CASES."""
+    names = [c.strip() for c in text.split(",") if c.strip()]
+    bad = [c for c in names if c not in CASES]
+    if bad:
+        ap.error(f"{flag}: unknown case(s) {bad}; expected some of {list(CASES)}")
+    return names
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--count", type=int, default=32768)
@@ -219,6 +228,8 @@ def main(argv=None):
     ap.add_argument("--render-only", action="store_true",
                     help="rewrite the plot and the HTML page from the existing JSON")
     a = ap.parse_args(argv)
+    cases, window_cases = _case_list(ap, "--cases", a.cases), _case_list(ap, "--window-cases",
+                                                                        a.window_cases)
     if a.render_only:
         out = json.loads((a.out / "dem_throughput.json").read_text())
         _plot_out(out, a.out)
@@ -230,11 +241,11 @@ def main(argv=None):
     if not a.no_lammps and not run_lmp:
         print("LAMMPS not run: no lmp executable (pip install -e '.[bench]')")
     print(f"-- impact phase: {WARMUP} warm-up steps, then {a.steps} timed")
-    rows, lmp_rows = _section(bed, a, a.cases.split(","), a.steps, WARMUP, run_lmp)
+    rows, lmp_rows = _section(bed, a, cases, a.steps, WARMUP, run_lmp)
     win_rows, win_lmp = [], []
-    if a.window_steps:
+    if a.window_steps and window_cases:
         print(f"-- whole impact window: {a.window_steps} steps from the projectile's start")
-        win_rows, win_lmp = _section(bed, a, a.window_cases.split(","), a.window_steps, 0,
+        win_rows, win_lmp = _section(bed, a, window_cases, a.window_steps, 0,
                                      run_lmp)
     bare = {r["threads"]: r["particle_steps_per_s"] for r in rows if r["case"] == "hooke"}
     for r in rows:
