@@ -287,7 +287,8 @@ def main(argv=None):
 def _plot_out(out: dict, folder: Path):
     w = out.get("window_steps") or 0
     _plot(out["rows"], out.get("lammps_rows", []), folder / "dem_throughput.png",
-          out.get("window_rows", []), out.get("window_lammps_rows", []), w * out["dt_s"] * 1e3)
+          out.get("window_rows", []), out.get("window_lammps_rows", []), w * out["dt_s"] * 1e3,
+          machine=f"{out.get('cpu', 'CPU not recorded')}, {out['cores']} cores")
 
 
 def _table(rows, lmp_rows, bare: bool) -> str:
@@ -337,9 +338,9 @@ td,th{{padding:3px 8px;text-align:right}}</style></head><body>
 {out.get('repeats', 1)} times from the same start (the work changes along an impact: on this
 bed the contacts fall from ~76k to ~4k within 2000 steps as the wave shakes the bed loose); the
 best repeat is the figure (another tenant on the machine only slows a run down), the median
-beside it; dem {out['dem']}, numba {out['numba']},
-{out['cores']} cores. LAMMPS ({ver}) on the same bed, projectile, contact law, walls, skin and
-steps (dem/lammps.py), 1 and 2 MPI ranks, in the same run of
+beside it; dem {out['dem']}, numba {out['numba']}, on
+<b>{out.get('cpu', 'a CPU not recorded')}</b>, {out['cores']} cores. LAMMPS ({ver}) on the
+same bed, projectile, contact law, walls, skin and steps (dem/lammps.py), 1 and 2 MPI ranks, in the same run of
 <code>python benchmarks/dem_throughput.py</code>, repeated as ours.</p>
 <img src="data:image/png;base64,{img}">
 <h2>Impact phase (the dense part: steps {out.get('warmup_steps', 200)} to
@@ -372,7 +373,7 @@ def _bars(ax, rows, lmp_rows, title):
     ax.set_title(title, fontsize=10)
 
 
-def _plot(rows, lmp_rows, path, win_rows=(), win_lmp=(), window_ms=None):
+def _plot(rows, lmp_rows, path, win_rows=(), win_lmp=(), window_ms=None, machine=""):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -387,6 +388,8 @@ def _plot(rows, lmp_rows, path, win_rows=(), win_lmp=(), window_ms=None):
     _bars(ax, rows, lmp_rows, f"Impact phase, {rows[0]['particles'] - 1:,}-sphere bed (dashed: "
           "LAMMPS figures quoted in docs/lammps_reference.md)")
     ax.legend(fontsize=8, loc="upper right")
+    if machine:
+        fig.suptitle(machine, fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=130)
 
