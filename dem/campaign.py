@@ -209,6 +209,17 @@ def _safe(fn, *args):
                 "error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc()}
 
 
+def _largest_overlap(impacts: list[dict]) -> dict | None:
+    """The impact with the largest grain overlap: its run, overlap and the shots' limit [d]
+    (None without impacts, or from shots written before they recorded it)."""
+    rec = [s for s in impacts if s.get("max_overlap_d") is not None]
+    if not rec:
+        return None
+    s = max(rec, key=lambda s: s["max_overlap_d"])
+    return {"run_id": s["run_id"], "overlap_d": s["max_overlap_d"],
+            "limit_d": s["max_overlap_limit_d"], "speed_mps": s["speed_mps"]}
+
+
 # ---------------------------------------------------------------------------- planning
 
 def _speeds(rng, n, plan: CampaignPlan):
@@ -435,7 +446,8 @@ def run_campaign(preset, out_dir, scheduler: str | None = None, n_workers: int |
                       "grains": t["layer"]["grains"]} for t in tilts],
         "shots": {"impacts": len(impacts),
                   "collapse": sum(s["outcome"] == "collapse" for s in impacts),
-                  "crater": sum(s["outcome"] == "crater" for s in impacts)},
+                  "crater": sum(s["outcome"] == "crater" for s in impacts),
+                  "max_overlap": _largest_overlap(impacts)},
         "controls": [{"run_id": s["run_id"], "W": s["W"], "theta_deg": s["theta_deg"],
                       "outcome": s["outcome"], "mean_downslope_d": s["mean_downslope_d"],
                       "collapse_d": s.get("collapse_d"),

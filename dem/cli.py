@@ -86,6 +86,11 @@ def _print_campaign(summary: dict):
                   f"{r['rate_deg_per_s']:g} deg/s against {r['at_plan_rate_deg']:.2f}")
     sh = summary["shots"]
     print(f"impacts: {sh['impacts']} ({sh['collapse']} collapse, {sh['crater']} crater)")
+    mo = sh.get("max_overlap")
+    if mo:
+        print(f"impacts: largest grain overlap {mo['overlap_d']:.3g} d ({mo['run_id']}, "
+              f"{mo['speed_mps']:.2f} m/s; the shots' stability limit {mo['limit_d']:g} d, "
+              "0.1 elsewhere: the layer's soft spring)")
     for c in summary["controls"]:
         if c["outcome"] == "collapse":
             print(f"dem: warning: control {c['run_id']} (no projectile) collapsed at "

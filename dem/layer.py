@@ -61,6 +61,14 @@ LAB_PROJECTILE_D_M = 6e-3
 #: 0.509 for the default layer, seeds 1 and 2; the layer's thickness then comes out at its
 #: nominal value, plus ~0.3 d of surface roughness in the 98 % quantile of the grains' tops).
 POURED_PHI = 0.505
+#: The stability limit of an impact on the layer [grain diameters] (the engine's max_overlap,
+#: 0.1 elsewhere). The layer's spring is soft (chosen for a quasi-static tilt), and the wet
+#: presets' 10.5 g projectile at up to 3.5 m/s presses grains together by up to 0.11 d: a shot
+#: at 3.47 m/s on a layer of W = 0.02 at 60 deg (AMD EPYC; the same shot on the Intel Xeon
+#: stayed below 0.1) reached 0.109 d once, transiently, and ran on stably with a higher limit,
+#: where the default limit had stopped it as an instability. Every shot records its largest
+#: overlap (max_overlap_d), and the campaign prints the largest of them.
+SHOT_MAX_OVERLAP = 0.2
 
 
 @dataclass(frozen=True)
@@ -311,7 +319,9 @@ def impact_shot(spec: LayerSpec, layer_path, out_path, theta_deg: float, speed_m
     """
     d = spec.grain_d_m
     sim = _load(spec, layer_path, theta_deg, threads)
+    sim.max_overlap = SHOT_MAX_OVERLAP
     s = sim.state
+    peak = [0.0]  # the largest overlap / d seen after the creep
     # 1. creep at the angle
     run_pour(sim, PourStage(ke_threshold_J=1e-30, max_time_s=creep_s, min_time_s=creep_s))
     ok = sim.move
@@ -328,6 +338,7 @@ def impact_shot(spec: LayerSpec, layer_path, out_path, theta_deg: float, speed_m
         sel = mv & (dx * dx + dy * dy < (2 * d) ** 2) & (st.x[:, 2] < z_lim)
         rec_t.append(st.t)
         rec_a.append(float(np.mean(sm.f[sel, 2] / st.m[sel])) if sel.any() else 0.0)
+        peak[0] = max(peak[0], float(sm.maxov.max()))
         return False
 
     # 2. the baseline
@@ -360,6 +371,7 @@ def impact_shot(spec: LayerSpec, layer_path, out_path, theta_deg: float, speed_m
             "creep_s": creep_s, "pre_s": pre_s, "dt_s": sim.dt, "W": spec.W,
             "projectile_d_m": 2 * rp, "projectile_mass_kg": mp,
             "spec": spec.to_dict(), "baseline_dem_mps2": base,
+            "max_overlap_d": peak[0], "max_overlap_limit_d": SHOT_MAX_OVERLAP,
             "alpha_peak_dem_mps2": float(np.max(np.abs(a[t > 0] - base)))}
     atomic_savez(out_path, meta=np.array(json.dumps(meta, default=float)), t_s=t, accel_mps2=a,
                  x_before=x_before, x_after=x_after, kind=s.kind[order])

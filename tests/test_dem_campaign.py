@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from dem.campaign import CampaignPlan, load_campaign_preset, plan_shots, run_campaign
-from dem.layer import lab_record, lab_time_scale
+from dem.layer import SHOT_MAX_OVERLAP, lab_record, lab_time_scale
 from dem.scene import SceneError
 
 
@@ -96,6 +96,12 @@ def test_quick_campaign_is_read_by_labkit_like_a_lab_campaign(quick_campaign, tm
         assert float(r["alpha_peak_mps2"]) == pytest.approx(meta["alpha_peak_dem_mps2"], rel=0.10)
         assert r["outcome"] == meta["outcome"]
         assert float(r["speed_mps"]) == pytest.approx(meta["speed_mps"], rel=1e-3)
+        # the shot's largest grain overlap, recorded: pressed, below the shots' limit
+        assert 0 < meta["max_overlap_d"] < meta["max_overlap_limit_d"] == SHOT_MAX_OVERLAP
+    worst = summary["shots"]["max_overlap"]
+    assert worst["overlap_d"] == max(
+        json.loads((out / "dem" / "shots" / f"{k}.json").read_text())["max_overlap_d"]
+        for k in shots)
     # theta_m.csv carries the tilt test's slip angle
     with open(out / "theta_m.csv") as fh:
         tm = list(csv.DictReader(fh))
@@ -127,6 +133,7 @@ def test_quick_campaign_resumes_without_rerunning_from_the_cli(quick_campaign, c
     printed = capsys.readouterr()
     assert "W = 0.0069:" in printed.out and "labkit ingest" in printed.out
     assert "largest mean downslope motion" in printed.out
+    assert f"largest grain overlap {first['shots']['max_overlap']['overlap_d']:.3g} d" in printed.out
     assert "smoke-test preset" in printed.err
     again = json.loads((out / "dem" / "summary.json").read_text())
     assert (out / "runs.csv").read_text() == runs
