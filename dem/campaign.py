@@ -217,7 +217,8 @@ def _largest_overlap(impacts: list[dict]) -> dict | None:
         return None
     s = max(rec, key=lambda s: s["max_overlap_d"])
     return {"run_id": s["run_id"], "overlap_d": s["max_overlap_d"],
-            "limit_d": s["max_overlap_limit_d"], "speed_mps": s["speed_mps"]}
+            "limit_d": s["max_overlap_limit_d"], "speed_mps": s["speed_mps"],
+            "recorded": len(rec), "impacts": len(impacts)}
 
 
 # ---------------------------------------------------------------------------- planning

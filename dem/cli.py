@@ -88,7 +88,10 @@ def _print_campaign(summary: dict):
     print(f"impacts: {sh['impacts']} ({sh['collapse']} collapse, {sh['crater']} crater)")
     mo = sh.get("max_overlap")
     if mo:
-        print(f"impacts: largest grain overlap {mo['overlap_d']:.3g} d ({mo['run_id']}, "
+        some = ("" if mo["recorded"] == mo["impacts"] else
+                f" of the {mo['recorded']} of {mo['impacts']} shots that record it (the others "
+                "were written by an earlier version)")
+        print(f"impacts: largest grain overlap {mo['overlap_d']:.3g} d{some} ({mo['run_id']}, "
               f"{mo['speed_mps']:.2f} m/s; the shots' stability limit {mo['limit_d']:g} d, "
               "0.1 elsewhere: the layer's soft spring)")
     for c in summary["controls"]:

@@ -99,6 +99,7 @@ def test_quick_campaign_is_read_by_labkit_like_a_lab_campaign(quick_campaign, tm
         # the shot's largest grain overlap, recorded: pressed, below the shots' limit
         assert 0 < meta["max_overlap_d"] < meta["max_overlap_limit_d"] == SHOT_MAX_OVERLAP
     worst = summary["shots"]["max_overlap"]
+    assert worst["recorded"] == worst["impacts"] == plan.shots_per_layer
     assert worst["overlap_d"] == max(
         json.loads((out / "dem" / "shots" / f"{k}.json").read_text())["max_overlap_d"]
         for k in shots)
