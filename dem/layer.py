@@ -63,8 +63,8 @@ LAB_PROJECTILE_D_M = 6e-3
 POURED_PHI = 0.505
 #: The stability limit of an impact on the layer [grain diameters] (the engine's max_overlap,
 #: 0.1 elsewhere). The layer's spring is soft (chosen for a quasi-static tilt), and the wet
-#: presets' 10.5 g projectile at up to 3.5 m/s presses grains together by up to 0.11 d: a shot
-#: at 3.47 m/s on a layer of W = 0.02 at 60 deg (AMD EPYC; the same shot on the Intel Xeon
+#: presets' 10.5 g projectile at up to 3.5 m/s makes overlaps of up to 0.11 d: a shot at
+#: 3.47 m/s on a layer of W = 0.02 at 60 deg (AMD EPYC; every shot of the Intel Xeon's run
 #: stayed below 0.1) reached 0.109 d once, transiently, and ran on stably with a higher limit,
 #: where the default limit had stopped it as an instability. Every shot records its largest
 #: overlap (max_overlap_d), and the campaign prints the largest of them.
