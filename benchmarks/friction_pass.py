@@ -40,24 +40,12 @@ from benchmarks.startup import cpu_model  # noqa: E402
 from dem import kernels as K  # noqa: E402
 from dem.engine import run_with_probes  # noqa: E402
 
-_B = K.friction._BLOCK
-
 
 @njit(cache=True)
 def _rows_over_and_over(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar, kt_ratio,
                         mu, dt, hist, valid, f, tq, maxov, i0, i1, reps, cap):
     """Rows i0..i1-1 of the blocked friction kernel, ``reps`` times (dry)."""
-    G = np.zeros(K.friction._NFIELD * _B)
-    GB = np.zeros(K.friction._NFIELD_B * _B)
-    P = np.empty(_B, np.uint64)
-    J = np.empty(_B, np.uint64)
-    PB = np.empty(_B, np.uint64)
-    JB = np.empty(_B, np.uint64)
-    RI = np.empty(_B, np.uint64)
-    RE = np.empty(_B, np.uint64)
-    REB = np.empty(_B, np.uint64)
-    buf = np.empty(max(cap, 1), np.uint64)
-    geo = np.empty((max(cap, 1), 4))
+    G, P, J, GB, PB, JB, RI, RE, REB, buf, geo = K._block_scratch(cap)  # the pass's own
     for _ in range(reps):
         K._half_rows_friction_blocked(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn,
                                       estar, kt_ratio, mu, dt, hist, valid, f, tq, maxov, i0,

@@ -55,6 +55,7 @@ from .cells import (  # noqa: F401
 from .friction import (  # noqa: F401
     _block_bridges,
     _block_contacts,
+    _block_scratch,
     _half_rows_friction,
     _half_rows_friction_blocked,
     _pair_forces_friction,

@@ -439,6 +439,19 @@ def _half_rows_friction_blocked(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law
             maxov[i] = mo
 
 
+@njit(**NJIT)
+def _block_scratch(cap):
+    """The scratch of one task of the blocked pass, in _half_rows_friction_blocked's argument
+    order: (G, P, J, GB, PB, JB, RI, RE, REB, buf, geo); ``cap``: the longest row (buf, geo:
+    the row kernel's, for rows longer than a block)."""
+    return (np.empty(_NFIELD * _BLOCK), np.empty(_BLOCK, np.uint64),
+            np.empty(_BLOCK, np.uint64), np.empty(_NFIELD_B * _BLOCK),
+            np.empty(_BLOCK, np.uint64), np.empty(_BLOCK, np.uint64),
+            np.empty(_BLOCK, np.uint64), np.empty(_BLOCK, np.uint64),
+            np.empty(_BLOCK, np.uint64), np.empty(max(cap, 1), np.uint64),
+            np.empty((max(cap, 1), 4)))
+
+
 @njit(**NJIT_PARALLEL)
 def _pair_forces_half_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar,
                                kt_ratio, mu, dt, chunk, groups, cap, hist, valid, f, tq,
@@ -459,17 +472,7 @@ def _pair_forces_half_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law,
     n_tasks = groups.shape[1] - 1
     for phase in range(2):
         for t in prange(n_tasks):
-            G = np.empty(_NFIELD * _BLOCK)
-            GB = np.empty(_NFIELD_B * _BLOCK)
-            P = np.empty(_BLOCK, np.uint64)
-            J = np.empty(_BLOCK, np.uint64)
-            PB = np.empty(_BLOCK, np.uint64)
-            JB = np.empty(_BLOCK, np.uint64)
-            RI = np.empty(_BLOCK, np.uint64)
-            RE = np.empty(_BLOCK, np.uint64)
-            REB = np.empty(_BLOCK, np.uint64)
-            buf = np.empty(max(cap, 1), np.uint64)
-            geo = np.empty((max(cap, 1), 4))
+            G, P, J, GB, PB, JB, RI, RE, REB, buf, geo = _block_scratch(cap)
             for k in range(groups[phase, t], groups[phase, t + 1]):
                 c = 2 * k + phase
                 _half_rows_friction_blocked(
