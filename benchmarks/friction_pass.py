@@ -6,13 +6,25 @@ at 40 m/s, after its 200 warm-up steps with friction (mu = 0.5), on 1 thread. Ti
 state, best of ``--repeats`` calls each (a call does not change what the next one computes: the
 springs it writes are what the next reads, with the same contacts):
 
-- the friction pass as the engine runs it (_pair_forces_half_friction: blocks of contacts), its
-  row-by-row reference (_pair_forces_half_friction_rows) and the frictionless pass on the same
-  half list (_pair_forces_half, without the walls and kick);
-- "in cache": the rows of one layer of cells (the middle chunk: ~1,000 rows, their data ~0.3 MB,
+- the friction pass as the engine runs it (_pair_forces_half_friction: blocks of contacts,
+  with software prefetch), the same without prefetch, its row-by-row reference
+  (_pair_forces_half_friction_rows) and the frictionless pass on the same half list
+  (_pair_forces_half, without the walls and kick), one call of each a round, side by side;
+  the prefetch's gain is the ratio round by round;
+- "in cache" (without prefetch): the rows of one layer of cells (the middle chunk: ~1,000 rows, their data ~0.3 MB,
   inside a core's L2) done over and over by the blocked row kernel, and the same for all rows in
   memory order (one sweep over the bed, ~15 MB): per contact in each case. The ratio is what the
   pass loses to memory.
+
+- "arithmetic alone": _block_contacts, the vectorised loop of the blocked pass, over and over
+  on one block of the bed's own contacts (gathered by the pass itself), in cache: what the
+  pass's arithmetic costs per contact without its scan, gather and scatter;
+- "C row loop": the same pass written as a straightforward C loop (benchmarks/
+  friction_pass_ref.c: one loop over a row's entries with a branch per entry, as a pair style
+  of a C/C++ DEM code is written), built here with ``cc -O3 -march=native -ffp-contract=off``
+  and called through ctypes on the same arrays; its forces, torques and springs are checked
+  bit for bit against the numba row-by-row reference before it is timed. Skipped, and said so,
+  where no C compiler is found.
 
 Writes reports/benchmarks/friction_pass.json (with the CPU model).
 
@@ -22,9 +34,13 @@ Writes reports/benchmarks/friction_pass.json (with the CPU model).
 from __future__ import annotations
 
 import argparse
+import ctypes
 import json
 import os
+import shutil
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -40,6 +56,10 @@ from benchmarks.startup import cpu_model  # noqa: E402
 from dem import kernels as K  # noqa: E402
 from dem.engine import run_with_probes  # noqa: E402
 
+#: the compiler flags of the C row loop: optimised for this CPU, no fused multiply-adds (numba
+#: does not contract without fastmath: the same roundings, so the same results)
+C_FLAGS = ("-O3", "-march=native", "-ffp-contract=off", "-shared", "-fPIC")
+
 
 @njit(cache=True)
 def _rows_over_and_over(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar, kt_ratio,
@@ -50,7 +70,32 @@ def _rows_over_and_over(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, es
         K._half_rows_friction_blocked(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn,
                                       estar, kt_ratio, mu, dt, hist, valid, f, tq, maxov, i0,
                                       i1, G, P, J, GB, PB, JB, RI, RE, REB, buf, geo, 0.0, 0.0,
-                                      0.0, False)
+                                      0.0, False, i1, False)
+
+
+@njit(cache=True)
+def _contacts_over_and_over(G, nc, law, kn, estar, kt_ratio, mu, dt, reps):
+    """_block_contacts on one gathered block, ``reps`` times (its inputs are not written)."""
+    for _ in range(reps):
+        K._block_contacts(G, nc, law, kn, estar, kt_ratio, mu, dt, 0.0, 0.0)
+
+
+def _c_row_loop(work: Path):
+    """benchmarks/friction_pass_ref.c built with the C compiler found (``cc``, ``gcc`` or
+    ``clang``) and loaded: (function, compiler command), or (None, reason)."""
+    cc = next((c for c in ("cc", "gcc", "clang") if shutil.which(c)), None)
+    if cc is None:
+        return None, "no C compiler (cc, gcc, clang) on PATH"
+    lib = work / "friction_pass_ref.so"
+    cmd = [cc, *C_FLAGS, "-o", str(lib), str(ROOT / "benchmarks" / "friction_pass_ref.c"), "-lm"]
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    if done.returncode != 0:
+        return None, f"{' '.join(cmd)} failed: {done.stderr.strip()[:300]}"
+    fn = ctypes.CDLL(str(lib)).friction_pass
+    fn.restype = None
+    fn.argtypes = ([ctypes.c_int64] + [ctypes.c_void_p] * 8 + [ctypes.c_double] * 4
+                   + [ctypes.c_void_p] * 2 + [ctypes.c_int64] + [ctypes.c_void_p] * 5)
+    return fn, " ".join([cc, *C_FLAGS])
 
 
 def _best(fn, repeats):
@@ -61,6 +106,21 @@ def _best(fn, repeats):
         fn()
         ts.append(time.perf_counter() - t)
     return min(ts), float(np.median(ts))
+
+
+def _alternating(fns, repeats):
+    """Each of ``fns`` (name -> call) once a round, ``repeats`` rounds after one warm-up
+    call each: {name: per-round times [s]} (side by side: a slow minute of the machine
+    slows them all)."""
+    for fn in fns.values():
+        fn()
+    ts = {name: [] for name in fns}
+    for _ in range(repeats):
+        for name, fn in fns.items():
+            t = time.perf_counter()
+            fn()
+            ts[name].append(time.perf_counter() - t)
+    return {name: np.array(t) for name, t in ts.items()}
 
 
 def main(argv=None):
@@ -80,9 +140,9 @@ def main(argv=None):
     n_entries = len(sim.hnbr)
     n_contacts = int((valid & 1).sum())
 
-    def friction_pass(kernel):
+    def friction_pass(kernel, *prefetch):
         return lambda: kernel(*common, sim.chunk, sim._half_groups(), sim.hcap, hist, valid, f,
-                              tq, mo, 0.0, 0.0, 0.0, False)
+                              tq, mo, 0.0, 0.0, 0.0, False, *prefetch)
 
     def frictionless():
         K._pair_forces_half(s.x, s.v, s.r, s.m, sim.inv2r, sim.hstart, sim.hnbr, sim.damp,
@@ -94,15 +154,23 @@ def main(argv=None):
     res = {"cpu": cpu_model(), "cores": os.cpu_count(), "threads": 1, "numba": numba.__version__,
            "particles": int(s.n), "half_list_entries": n_entries, "contacts": n_contacts,
            "repeats": a.repeats}
-    for name, fn in (("friction pass (blocks)", friction_pass(K._pair_forces_half_friction)),
-                     ("friction pass (row by row)",
-                      friction_pass(K._pair_forces_half_friction_rows)),
-                     ("frictionless pass", frictionless)):
-        best, med = _best(fn, a.repeats)
+    passes = {"friction pass (blocks)": friction_pass(K._pair_forces_half_friction, True),
+              "friction pass (blocks, no prefetch)":
+                  friction_pass(K._pair_forces_half_friction, False),
+              "friction pass (row by row)": friction_pass(K._pair_forces_half_friction_rows),
+              "frictionless pass": frictionless}
+    times = _alternating(passes, a.repeats)
+    for name, ts in times.items():
+        best, med = ts.min(), float(np.median(ts))
         res[name] = {"best_ms": 1e3 * best, "median_ms": 1e3 * med,
                      "ns_per_contact": 1e9 * best / n_contacts}
-        print(f"{name:28s} {1e3 * best:7.3f} ms (median {1e3 * med:.3f}), "
+        print(f"{name:36s} {1e3 * best:7.3f} ms (median {1e3 * med:.3f}), "
               f"{1e9 * best / n_contacts:6.1f} ns per contact")
+    gain = times["friction pass (blocks)"] / times["friction pass (blocks, no prefetch)"]
+    res["prefetch_over_none"] = {"median": float(np.median(gain)), "min": float(gain.min()),
+                                 "max": float(gain.max())}
+    print(f"software prefetch: the pass takes {np.median(gain):.3f} of its time without "
+          f"(round by round {gain.min():.3f}-{gain.max():.3f})")
     mid = (len(sim.chunk) - 1) // 2
     for name, (i0, i1) in (("one layer of cells, in cache", (sim.chunk[mid], sim.chunk[mid + 1])),
                            ("all rows in memory order", (0, s.n))):
@@ -118,6 +186,68 @@ def main(argv=None):
                      "ns_per_contact_median": 1e9 * med / reps / nc}
         print(f"{name:28s} {i1 - i0:6d} rows, {nc:6d} contacts: "
               f"{1e9 * best / reps / nc:6.1f} ns per contact (median {1e9 * med / reps / nc:.1f})")
+    # the arithmetic alone: the first block of the middle chunk, as full as the pass makes it
+    # (the most rows that its scan takes into one block; the pass's own scan and gather fill
+    # G, and its inputs stay there after the call)
+    scratch = K._block_scratch(sim.hcap)
+    G, RI, RE = scratch[0], scratch[6], scratch[7]
+    i0 = int(sim.chunk[mid])
+
+    def one_block(i1):
+        K._half_rows_friction_blocked(*common, hist.copy(), valid.copy(), f.copy(), tq.copy(),
+                                      mo.copy(), i0, i1, *scratch, 0.0, 0.0, 0.0, False, i1,
+                                      False)
+        return RI[0] == i0  # the last block began at i0: the rows made one block
+
+    i1 = i0 + 1
+    while one_block(i1 + 1):
+        i1 += 1
+    one_block(i1)
+    nc = int(RE[i1 - i0 - 1])
+    reps = 200_000 // nc
+
+    def arithmetic():
+        _contacts_over_and_over(G, nc, sim.law, sim.kn, sim.estar, fr.tangential_stiffness_ratio,
+                                fr.mu_pp, sim.dt, reps)
+
+    best, med = _best(arithmetic, max(3, a.repeats // 3))
+    res["arithmetic alone, one block in cache"] = {
+        "contacts": nc, "ns_per_contact": 1e9 * best / reps / nc,
+        "ns_per_contact_median": 1e9 * med / reps / nc}
+    print(f"{'arithmetic alone':28s} one block of {nc} contacts: {1e9 * best / reps / nc:6.1f} ns "
+          f"per contact (median {1e9 * med / reps / nc:.1f})")
+    with tempfile.TemporaryDirectory() as work:
+        c_pass, how = _c_row_loop(Path(work))
+        if c_pass is None:
+            res["C row loop"] = {"skipped": how}
+            print(f"{'C row loop':28s} skipped: {how}")
+        else:
+            grp = np.ascontiguousarray(sim._half_groups(), np.int64)
+            hc, vc = hist.copy(), valid.copy()
+            fc, tc, mc = np.zeros_like(f), np.zeros_like(tq), np.zeros_like(mo)
+            ptr = [a_.ctypes.data for a_ in (s.x, s.v, s.w, s.r, sim.inv2r, sim.hstart,
+                                              sim.hnbr, sim.damp)]
+            out = [a_.ctypes.data for a_ in (hc, vc, fc, tc, mc)]
+            assert sim.law == 0 and all(a_.flags.c_contiguous for a_ in (s.x, s.v, s.w, hist))
+
+            def c_call():
+                c_pass(s.n, *ptr, sim.kn, fr.tangential_stiffness_ratio, fr.mu_pp, sim.dt,
+                       sim.chunk.ctypes.data, grp.ctypes.data, grp.shape[1] - 1, *out)
+
+            c_call()
+            hr, vr = hist.copy(), valid.copy()
+            fr_, tr, mr = np.zeros_like(f), np.zeros_like(tq), np.zeros_like(mo)
+            K._pair_forces_half_friction_rows(*common, sim.chunk, grp, sim.hcap, hr, vr, fr_, tr,
+                                              mr, 0.0, 0.0, 0.0, False)
+            same = all(np.array_equal(p_, q_) for p_, q_ in
+                       ((fc, fr_), (tc, tr), (mc, mr), (hc, hr), (vc, vr)))
+            best, med = _best(c_call, a.repeats)
+            res["C row loop"] = {"compiler": how, "same_as_numba_rows_bit_for_bit": same,
+                                 "best_ms": 1e3 * best, "median_ms": 1e3 * med,
+                                 "ns_per_contact": 1e9 * best / n_contacts}
+            print(f"{'C row loop':28s} {1e3 * best:7.3f} ms (median {1e3 * med:.3f}), "
+                  f"{1e9 * best / n_contacts:6.1f} ns per contact ({how}; results "
+                  f"{'the same as' if same else 'NOT the same as'} the numba rows' bit for bit)")
     lost = res["all rows in memory order"]["ns_per_contact"] / \
         res["one layer of cells, in cache"]["ns_per_contact"]
     res["memory_over_cache"] = lost

@@ -176,6 +176,10 @@ class Simulation:
                              * math.cos(c.contact_angle_rad), c.bridge_volume_m3,
                              self.on_contact)
                             if self.bridged else (0.0, 0.0, 0.0, False))
+        # software prefetch in the friction pass's scan (dem.kernels.prefetch: the same
+        # results, less time waiting on memory); benchmarks/friction_pass.py turns it off to
+        # measure what it gains
+        self.prefetch = True
         self._alloc(x_ref)
 
     # -- arrays --------------------------------------------------------------------------
@@ -452,7 +456,7 @@ class Simulation:
                     s.x, s.v, s.w, s.r, self.inv2r, self.hstart, self.hnbr, self.damp, self.reff,
                     self.law, self.kn, self.estar, fr.tangential_stiffness_ratio, fr.mu_pp,
                     self.dt, self.chunk, self._half_groups(), self.hcap, self.hist_h,
-                    self.hvalid, self.f, self.tq, self.maxov, *self.bridge_args)
+                    self.hvalid, self.f, self.tq, self.maxov, *self.bridge_args, self.prefetch)
             else:
                 K._pair_forces_friction(s.x, s.v, s.w, s.r, s.m, self.start, self.nbr,
                                         self.law, self.kn, self.ce, self.estar, self.de,

@@ -235,7 +235,8 @@ def test_blocked_friction_pass_equals_the_row_by_row_one(rng, law, wet, big):
     200 steps, and around a sphere 8 d across whose row is longer than a block (the fallback
     to the row kernel): dry, forces, torques, springs and overlaps are the same bit for bit;
     wet, the bridges are summed in another order within a row: the same to 1e-12 (bridges
-    within reach, and bridges formed on contact: the same bridges held)."""
+    within reach, and bridges formed on contact: the same bridges held). With software
+    prefetch (the engine's default) and without, the blocked pass gives the same bits."""
     g = np.stack(np.meshgrid(*[np.arange(14)] * 3, indexing="ij"), -1).reshape(-1, 3)
     x = (g + 0.5) * 0.95 * D + rng.uniform(-0.01, 0.01, g.shape) * D
     c, rb = x.mean(0), 4.0 * D
@@ -259,16 +260,18 @@ def test_blocked_friction_pass_equals_the_row_by_row_one(rng, law, wet, big):
         assert len(sim.chunk) > 4  # both phases have work
     fr = sim.scene.friction
 
-    def run(kernel):
+    def run(kernel, *prefetch):
         h, val = sim.hist_h.copy(), sim.hvalid.copy()
         f, tq, mo = np.zeros_like(sim.f), np.zeros_like(sim.tq), np.zeros_like(sim.maxov)
         kernel(sim.state.x, sim.state.v, sim.state.w, sim.state.r, sim.inv2r, sim.hstart,
                sim.hnbr, sim.damp, sim.reff, sim.law, sim.kn, sim.estar,
                fr.tangential_stiffness_ratio, fr.mu_pp, sim.dt, sim.chunk, sim._half_groups(),
-               sim.hcap, h, val, f, tq, mo, *sim.bridge_args)
+               sim.hcap, h, val, f, tq, mo, *sim.bridge_args, *prefetch)
         return f, tq, mo, np.where((val[:, None] & 1) != 0, h, 0.0), val
 
-    blocked, rows = run(K._pair_forces_half_friction), run(K._pair_forces_half_friction_rows)
+    blocked, rows = run(K._pair_forces_half_friction, True), run(K._pair_forces_half_friction_rows)
+    for a, b in zip(blocked, run(K._pair_forces_half_friction, False), strict=True):
+        np.testing.assert_array_equal(a, b)  # prefetch changes no bit
     if wet == "contact":  # bridges held without contact, and pairs within reach without one
         assert ((rows[4] & 2) & ~(rows[4] & 1)).sum() > 0
     assert (rows[4] & 1).sum() > n / 3  # contacts with springs

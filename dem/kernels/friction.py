@@ -15,6 +15,7 @@ from numba import njit, prange
 from ..config import NJIT, NJIT_PARALLEL
 from .cells import _U, _geo_normal, _pair_geometry
 from .laws import _capillary_pair, _half_normal, _normal_force, _normal_stiffness, _tangential
+from .prefetch import _prefetch
 
 #: the flags of a half-list entry (valid[p]): a spring is stored; a liquid bridge holds
 #: (bridges that form on contact only)
@@ -186,6 +187,17 @@ _NFIELD = 33
 # bridge block: geometry, R*; computed: the bridge force on i
 (_B_D0, _B_D1, _B_D2, _B_RS, _B_REFF, _B_A0, _B_A1, _B_A2) = (_U(k * _BLOCK) for k in range(8))
 _NFIELD_B = 8
+#: Software prefetch in the blocked pass's scan (see :mod:`.prefetch`), in rows or particles
+#: ahead of row i: the next layer of cells' particles (_AHEAD_NEXT beyond the place that
+#: matches i's in that layer: the j of later rows of this layer), this layer's (_AHEAD_SAME)
+#: and the half list's streams (entries, springs, pair constants and flags of the row
+#: _AHEAD_ROWS on). On the paper bed (AMD EPYC, 1 thread, the pass alone, pairwise medians of
+#: 12-14 alternating rounds): next layer 16 / 96 / 128 / 192 / 320 particles ahead: 0.95 /
+#: 0.85 / 0.99 / 0.86 / 0.89 of the pass without (the machine's speed moved between runs);
+#: with the streams 0.87-0.91, and the same layer too 0.81-0.90 (2 threads 0.91-0.99).
+_AHEAD_NEXT = 128
+_AHEAD_SAME = 160
+_AHEAD_ROWS = 16
 # the per-contact laws inlined by numba itself: a call to a jitted function keeps its error
 # status check (a switch), and LLVM does not vectorise a loop with one
 _half_normal_inline = njit(inline="always", **NJIT)(_half_normal.py_func)
@@ -269,7 +281,7 @@ def _block_bridges(GB, nb, gc, volume):
 def _half_rows_friction_blocked(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar,
                                 kt_ratio, mu, dt, hist, valid, f, tq, maxov, i0, i1, G, P, J,
                                 GB, PB, JB, RI, RE, REB, buf, geo, rupture, gc, volume,
-                                on_contact):
+                                on_contact, i2, prefetch):
     """Rows i0..i1-1 of the half list with friction (and bridges where ``rupture`` > 0), in
     blocks of up to _BLOCK contacts and _BLOCK bridges: (1) the rows' entries are scanned as
     in _half_rows_friction (contacts into G, P, J; bridges between spheres that do not touch
@@ -279,8 +291,16 @@ def _half_rows_friction_blocked(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law
     the rows' order: to i its row's bridges, then its contacts; to j the opposite. Dry, the
     results are those of _half_rows_friction bit for bit; with bridges a row's forces are
     summed in another order, the same to rounding. A row with more entries than a block
-    holds is done by _half_rows_friction (buf, geo)."""
+    holds is done by _half_rows_friction (buf, geo).
+
+    ``prefetch``: while scanning row i, ask for the data of the rows and particles ahead
+    (_AHEAD_NEXT, _AHEAD_SAME, _AHEAD_ROWS; no effect on the results), the next layer's being
+    rows i1..i2-1 (i2 = i1: none)."""
     ii = i0
+    last = x.shape[0] - 1
+    last_entry = hnbr.shape[0] - 1
+    pf = prefetch and last_entry >= 0
+    scale = (i2 - i1) / max(i1 - i0, 1)  # rows of the next layer per row of this one
     while ii < i1:
         # (1) scan rows into the block
         nc = _U(0)
@@ -292,6 +312,26 @@ def _half_rows_friction_blocked(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law
             hi = _U(hstart[ii + 1])
             if hi - lo > _U(_BLOCK) - max(nc, nb):
                 break
+            if pf:
+                a = _U(min(i1 + int((ii - i0) * scale) + _AHEAD_NEXT, last))
+                _prefetch(x, a)
+                _prefetch(v, a)
+                _prefetch(w, a)
+                _prefetch(f, a)
+                _prefetch(tq, a)
+                a = _U(min(ii + _AHEAD_SAME, last))
+                _prefetch(x, a)
+                _prefetch(v, a)
+                _prefetch(w, a)
+                _prefetch(f, a)
+                _prefetch(tq, a)
+                q = _U(min(hstart[min(ii + _AHEAD_ROWS, i1)], last_entry))
+                _prefetch(hnbr, q)
+                _prefetch(hist, q)
+                _prefetch(hist, _U(min(q + _U(3), _U(last_entry))))
+                _prefetch(damp, q)
+                _prefetch(reff, q)
+                _prefetch(valid, q)
             xi0 = x[i, 0]
             xi1 = x[i, 1]
             xi2 = x[i, 2]
@@ -455,14 +495,15 @@ def _block_scratch(cap):
 @njit(**NJIT_PARALLEL)
 def _pair_forces_half_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar,
                                kt_ratio, mu, dt, chunk, groups, cap, hist, valid, f, tq,
-                               maxov, rupture, gc, volume, on_contact):
+                               maxov, rupture, gc, volume, on_contact, prefetch):
     """Normal and Cundall-Strack forces and torques from the half list (chunks and groups as
     in _pair_forces_half); f, tq and maxov are overwritten, hist (Mh, 3) and valid (Mh,)
     updated (see _half_rows_friction), in blocks (_half_rows_friction_blocked). ``rupture``
     > 0 [m]: the liquid bridges in the same pass (gamma cos(theta) = ``gc`` [N/m], bridge
     ``volume`` [m3]; ``on_contact``: bridges form on contact, see _half_rows_friction); 0:
     dry. Dry, the same results bit for bit as _pair_forces_half_friction_rows (the reference:
-    row by row)."""
+    row by row). ``prefetch``: software prefetch in the scan (the engine's choice; the same
+    results either way)."""
     n = x.shape[0]
     for i in prange(n):
         for c in range(3):
@@ -478,7 +519,8 @@ def _pair_forces_half_friction(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law,
                 _half_rows_friction_blocked(
                     x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar, kt_ratio, mu,
                     dt, hist, valid, f, tq, maxov, chunk[c], chunk[c + 1], G, P, J, GB, PB, JB,
-                    RI, RE, REB, buf, geo, rupture, gc, volume, on_contact)
+                    RI, RE, REB, buf, geo, rupture, gc, volume, on_contact,
+                    chunk[min(c + 2, chunk.shape[0] - 1)], prefetch)
 
 
 @njit(**NJIT_PARALLEL)
