@@ -13,8 +13,9 @@ scene default), and in "+cohesion/contact" bridges that form on contact (the wet
 
 With the ``bench`` extra (PyPI ``lammps[mpi]``), the same scene, bed and projectile are written
 as a LAMMPS input by dem.lammps and run on 1 and 2 MPI ranks in the same benchmark (same warm-up
-and timed steps); the ratio ours/LAMMPS is printed for each case LAMMPS can run (no capillary
-cohesion in its GRANULAR package, and our probes are not written). ``--no-lammps`` skips it. Writes
+and timed steps), round by round after ours; the ratio ours/LAMMPS is printed for each case
+LAMMPS can run (no capillary cohesion in its GRANULAR package, and our probes are not
+written), best against best and round by round. ``--no-lammps`` skips it. Writes
 reports/benchmarks/dem_throughput.{json,csv,png}.
 
     pip install -e ".[bench]"
@@ -158,26 +159,55 @@ def _summary(name, steps, runs) -> dict:
 
 
 def _section(bed: Path, a, cases, steps: int, warmup: int, run_lmp: bool):
-    """Ours on 1 and 2 threads for each case, then LAMMPS on 1 and 2 ranks where it has the
-    case, each ``a.repeats`` times, 1 and 2 alternating; returns (rows, lammps_rows), ours
-    with the ratio to LAMMPS."""
+    """For each case, ``a.repeats`` rounds of: ours on 1 and 2 threads, then LAMMPS on 1 and
+    2 ranks where it has the case (side by side: a slow spell of the machine falls on both
+    codes, not on one); returns (rows, lammps_rows), ours with the ratio to LAMMPS, best
+    against best, and round by round (``ratio_to_lammps_rounds``: its median and range)."""
     rows, lmp_rows = [], []
-    for name in cases:
-        runs = {1: [], 2: []}
-        for _ in range(a.repeats):
+    numba_threads = numba.config.NUMBA_NUM_THREADS
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in cases:
+            # no capillary bridge in LAMMPS' GRANULAR package; our probes have no LAMMPS
+            # counterpart here (the hooke row is that scene without them)
+            lmp_case = run_lmp and "cohesion" not in name and "probes" not in name
+            runs = {1: [], 2: []}
+            lruns = {1: [], 2: []}
+            for _ in range(a.repeats):
+                for threads in (1, 2):
+                    runs[threads].append(time_case(bed, a.count, name, threads, steps, warmup))
+                numba.set_num_threads(numba_threads)
+                for ranks in (1, 2) if lmp_case else ():
+                    lruns[ranks].append(time_lammps(bed, a.count, name, ranks, steps,
+                                                    Path(tmp), warmup))
             for threads in (1, 2):
-                runs[threads].append(time_case(bed, a.count, name, threads, steps, warmup))
-        for threads in (1, 2):
-            r = {**_summary(name, steps, runs[threads]), "threads": threads}
-            rows.append(r)
-            print(f"{name:26s} {threads} thread(s): {r['particle_steps_per_s'] / 1e6:6.2f} M "
-                  f"particle-steps/s (best of {a.repeats}; median "
-                  f"{r['particle_steps_per_s_median'] / 1e6:.2f}; {r['wall_s']:.2f} s, "
-                  f"{r['rebuilds']} rebuilds, "
-                  f"{r['entries_per_particle']:.1f} list entries per particle)")
-    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
-    if not run_lmp:
-        return rows, lmp_rows
+                r = {**_summary(name, steps, runs[threads]), "threads": threads}
+                rows.append(r)
+                print(f"{name:26s} {threads} thread(s): {r['particle_steps_per_s'] / 1e6:6.2f} M "
+                      f"particle-steps/s (best of {a.repeats}; median "
+                      f"{r['particle_steps_per_s_median'] / 1e6:.2f}; {r['wall_s']:.2f} s, "
+                      f"{r['rebuilds']} rebuilds, "
+                      f"{r['entries_per_particle']:.1f} list entries per particle)")
+            for ranks in (1, 2) if lmp_case else ():
+                lr = {**_summary(name, steps, lruns[ranks]), "ranks": ranks}
+                lmp_rows.append(lr)
+                ours = next(o for o in rows if o["case"] == name and o["threads"] == ranks)
+                ours["lammps_measured_per_s"] = lr["particle_steps_per_s"]
+                ours["ratio_to_lammps_measured"] = ours["particle_steps_per_s"] / \
+                    lr["particle_steps_per_s"]
+                # round by round: rate over rate (the same steps; wall times of one round)
+                per = ours["particles"] / lr["particles"]
+                rounds = [per * lw / ow for ow, lw in zip(ours["wall_s_repeats"],
+                                                          lr["wall_s_repeats"], strict=True)]
+                ours["ratio_to_lammps_rounds"] = rounds
+                print(f"LAMMPS {name:19s} {ranks} rank(s): "
+                      f"{lr['particle_steps_per_s'] / 1e6:6.2f} M particle-steps/s "
+                      f"(best of {a.repeats}; median "
+                      f"{lr['particle_steps_per_s_median'] / 1e6:.2f}); ours/LAMMPS = "
+                      f"{ours['ratio_to_lammps_measured']:.2f} best against best, "
+                      f"{np.median(rounds):.2f} round by round (median; "
+                      f"{min(rounds):.2f}-{max(rounds):.2f})")
+    numba.set_num_threads(numba_threads)
+    return rows, lmp_rows
     with tempfile.TemporaryDirectory() as tmp:
         for name in cases:
             if "cohesion" in name or "probes" in name:
@@ -296,7 +326,8 @@ def _table(rows, lmp_rows, bare: bool) -> str:
     lmp = {(r["case"], r["ranks"]): r for r in lmp_rows}
     head = ["case", "threads / ranks", "dem [M particle-steps/s]", "dem, median repeat"] + \
         (["dem / bare hooke"] if bare else []) + \
-        ["LAMMPS here [M/s]", "dem / LAMMPS", "LAMMPS quoted in docs/lammps_reference.md [M/s]"]
+        ["LAMMPS here [M/s]", "dem / LAMMPS", "dem / LAMMPS, round by round (median, range)",
+         "LAMMPS quoted in docs/lammps_reference.md [M/s]"]
     body = ""
     for r in rows:
         lr = lmp.get((r["case"], r["threads"]))
@@ -308,6 +339,8 @@ def _table(rows, lmp_rows, bare: bool) -> str:
             cells.append(f"{r['relative_to_bare_hooke']:.2f}")
         cells += [f"{lr['particle_steps_per_s'] / 1e6:.2f}" if lr else "-",
                   f"{r['ratio_to_lammps_measured']:.2f}" if lr else "-",
+                  (f"{np.median(rr):.2f} ({min(rr):.2f}-{max(rr):.2f})"
+                   if (rr := r.get("ratio_to_lammps_rounds")) else "-"),
                   f"{ref[0] / 1e6:.1f}-{ref[1] / 1e6:.1f}" if ref else "-"]
         body += "<tr>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>"
     return ('<table border=1 style="border-collapse:collapse"><tr>'
@@ -341,7 +374,9 @@ best repeat is the figure (another tenant on the machine only slows a run down),
 beside it; dem {out['dem']}, numba {out['numba']}, on
 <b>{out.get('cpu', 'a CPU not recorded')}</b>, {out['cores']} cores. LAMMPS ({ver}) on the
 same bed, projectile, contact law, walls, skin and steps (dem/lammps.py), 1 and 2 MPI ranks, in the same run of
-<code>python benchmarks/dem_throughput.py</code>, repeated as ours.</p>
+<code>python benchmarks/dem_throughput.py</code>, repeated as ours: each round runs ours and then
+LAMMPS, so that the ratio round by round compares runs minutes apart, not a case's runs against
+the other code's a quarter of an hour later.</p>
 <img src="data:image/png;base64,{img}">
 <h2>Impact phase (the dense part: steps {out.get('warmup_steps', 200)} to
 {out.get('warmup_steps', 200) + out['rows'][0]['steps']} after the start)</h2>

@@ -26,9 +26,13 @@ springs it writes are what the next reads, with the same contacts):
   bit for bit against the numba row-by-row reference before it is timed. Skipped, and said so,
   where no C compiler is found.
 
+- "whole steps": the benchmark's hooke+friction run itself (its 200 warm-up steps, then
+  ``--steps`` timed), with and without prefetch, on 1 and 2 threads, alternating, for
+  ``--step-rounds`` rounds: what prefetch gains in the step, walls, rebuilds and kicks included.
+
 Writes reports/benchmarks/friction_pass.json (with the CPU model).
 
-    python benchmarks/friction_pass.py [--repeats 15]
+    python benchmarks/friction_pass.py [--repeats 15] [--step-rounds 3] [--steps 1000]
 """
 
 from __future__ import annotations
@@ -123,9 +127,30 @@ def _alternating(fns, repeats):
     return {name: np.array(t) for name, t in ts.items()}
 
 
+def _whole_steps(bed, rounds, steps):
+    """Particle-steps per second [M/s] of hooke+friction runs from the start, prefetch on
+    and off, 1 and 2 threads, one run of each a round: {(threads, prefetch): rates}."""
+    rates = {}
+    for rnd in range(rounds + 1):  # round 0 compiles and warms up
+        for threads in (1, 2):
+            for prefetch in (True, False):
+                numba.set_num_threads(threads)
+                _, sim, pos, zs = impact_start(bed, 32768, "hooke+friction", threads)
+                sim.prefetch = prefetch
+                run_with_probes(sim, 200, pos[:2], zs)
+                wall = run_with_probes(sim, steps, pos[:2], zs)[0]["wall_s"]
+                if rnd:
+                    rates.setdefault((threads, prefetch), []).append(
+                        sim.state.n * steps / wall / 1e6)
+    numba.set_num_threads(1)
+    return {k: np.array(v) for k, v in rates.items()}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=15)
+    ap.add_argument("--step-rounds", type=int, default=3)
+    ap.add_argument("--steps", type=int, default=1000)
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "benchmarks")
     a = ap.parse_args(argv)
     numba.set_num_threads(1)
@@ -248,6 +273,20 @@ def main(argv=None):
             print(f"{'C row loop':28s} {1e3 * best:7.3f} ms (median {1e3 * med:.3f}), "
                   f"{1e9 * best / n_contacts:6.1f} ns per contact ({how}; results "
                   f"{'the same as' if same else 'NOT the same as'} the numba rows' bit for bit)")
+    if a.step_rounds > 0:
+        rates = _whole_steps(bed, a.step_rounds, a.steps)
+        res["whole steps"] = {"steps": a.steps, "rounds": a.step_rounds}
+        for threads in (1, 2):
+            on, off = rates[(threads, True)], rates[(threads, False)]
+            gain = on / off
+            res["whole steps"][f"{threads} threads"] = {
+                "prefetch_M_per_s": on.tolist(), "no_prefetch_M_per_s": off.tolist(),
+                "rate_ratio_median": float(np.median(gain)), "rate_ratio_min": float(gain.min()),
+                "rate_ratio_max": float(gain.max())}
+            print(f"whole steps, {threads} thread(s): {on.max():.2f} M particle-steps/s with "
+                  f"prefetch (median {np.median(on):.2f}), {off.max():.2f} without (median "
+                  f"{np.median(off):.2f}); rate with / without, round by round: median "
+                  f"{np.median(gain):.3f} ({gain.min():.3f}-{gain.max():.3f})")
     lost = res["all rows in memory order"]["ns_per_contact"] / \
         res["one layer of cells, in cache"]["ns_per_contact"]
     res["memory_over_cache"] = lost

@@ -9,7 +9,8 @@ partition / energy / simulate):
 - :mod:`.capillary`: liquid bridges;
 - :mod:`.walls`: particle-wall contacts;
 - :mod:`.integrate`: velocity-Verlet kicks and drift, the periodic scan;
-- :mod:`.probes`: binned contact acceleration, elastic energy.
+- :mod:`.probes`: binned contact acceleration, elastic energy;
+- :mod:`.prefetch`: software prefetch (a numba intrinsic) for the friction pass.
 
 This package re-exports every kernel, so ``from dem import kernels as K; K._kick(...)`` names
 any of them. Nothing here imports from the package but its numba configuration; every parameter
