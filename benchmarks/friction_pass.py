@@ -28,7 +28,10 @@ springs it writes are what the next reads, with the same contacts):
 
 - "whole steps": the benchmark's hooke+friction run itself (its 200 warm-up steps, then
   ``--steps`` timed), with and without prefetch, on 1 and 2 threads, alternating, for
-  ``--step-rounds`` rounds: what prefetch gains in the step, walls, rebuilds and kicks included.
+  ``--step-rounds`` rounds: what prefetch gains in the step, walls, rebuilds and kicks included;
+- "step parts": where one such run's step goes (each kernel the step calls timed from Python
+  around its call: the friction pass, the walls, the kicks and drift, the list rebuilds, the
+  rest), 1 and 2 threads.
 
 Writes reports/benchmarks/friction_pass.json (with the CPU model).
 
@@ -144,6 +147,54 @@ def _whole_steps(bed, rounds, steps):
                         sim.state.n * steps / wall / 1e6)
     numba.set_num_threads(1)
     return {k: np.array(v) for k, v in rates.items()}
+
+
+#: the kernels of a hooke+friction step, timed by _step_parts: part -> names in dem.kernels
+STEP_PARTS = {"friction pass": ("_pair_forces_half_friction",),
+              "walls": ("_wall_forces_friction",),
+              "kicks and drift": ("_kick", "_kick_rot", "_kick_drift", "_kick_rot_drift")}
+
+
+def _step_parts(bed, threads, steps):
+    """ms per step of each part of a hooke+friction run (200 warm-up steps, then ``steps``
+    timed), each kernel timed around its call (dem.kernels' functions wrapped for the run,
+    restored after it), list rebuilds (Simulation.rebuild) included; "rest": the step's time
+    not in any of them (the probes' bookkeeping, checks, Python)."""
+    from dem import simulation as S
+
+    numba.set_num_threads(threads)
+    spent = dict.fromkeys([*STEP_PARTS, "rebuilds"], 0.0)
+    saved = []
+
+    def timed(owner, name, part):
+        fn = getattr(owner, name)
+        saved.append((owner, name, fn))
+
+        def call(*args, **kw):
+            t = time.perf_counter()
+            try:
+                return fn(*args, **kw)
+            finally:
+                spent[part] += time.perf_counter() - t
+        setattr(owner, name, call)
+
+    _, sim, pos, zs = impact_start(bed, 32768, "hooke+friction", threads)
+    run_with_probes(sim, 200, pos[:2], zs)
+    try:
+        for part, names in STEP_PARTS.items():
+            for name in names:
+                if hasattr(K, name):
+                    timed(K, name, part)
+        timed(S.Simulation, "rebuild", "rebuilds")
+        wall = run_with_probes(sim, steps, pos[:2], zs)[0]["wall_s"]
+    finally:
+        for owner, name, fn in reversed(saved):
+            setattr(owner, name, fn)
+    numba.set_num_threads(1)
+    out = {part: 1e3 * t / steps for part, t in spent.items()}
+    out["whole step"] = 1e3 * wall / steps
+    out["rest"] = out["whole step"] - sum(1e3 * t / steps for t in spent.values())
+    return out
 
 
 def main(argv=None):
@@ -287,6 +338,13 @@ def main(argv=None):
                   f"prefetch (median {np.median(on):.2f}), {off.max():.2f} without (median "
                   f"{np.median(off):.2f}); rate with / without, round by round: median "
                   f"{np.median(gain):.3f} ({gain.min():.3f}-{gain.max():.3f})")
+    if a.step_rounds > 0:
+        res["step parts [ms per step]"] = {}
+        for threads in (1, 2):
+            parts = _step_parts(bed, threads, a.steps)
+            res["step parts [ms per step]"][f"{threads} threads"] = parts
+            print(f"step parts, {threads} thread(s), ms per step: "
+                  + ", ".join(f"{k} {v:.3f}" for k, v in parts.items()))
     lost = res["all rows in memory order"]["ns_per_contact"] / \
         res["one layer of cells, in cache"]["ns_per_contact"]
     res["memory_over_cache"] = lost

@@ -3,19 +3,19 @@ that holds row ``i`` of array ``a`` (element ``i`` of a 1-d array) into its cach
 waiting for it and without any effect on results (LLVM's ``llvm.prefetch``: a read, kept in
 every cache level).
 
-Why: the friction pass walks the half list in memory order, one layer of cells after the
-other, and reads the particles j of the next layer as it goes. Those arrive in an order the
-hardware prefetchers do not follow, and on a machine whose shared cache is busy with other
-work they come from memory: on the 2-core AMD EPYC VM the pass took 1.7-2x per contact on the
-whole bed what it takes with its rows in the core's own cache (benchmarks/friction_pass.py).
-Asking for the next layer's particles some rows ahead cuts the pass there to 0.90-0.93 of
-its time without (medians of two runs; single rounds 0.73-0.98), and the whole step of the
-hooke+friction benchmark runs 1.15x (1 thread) and 1.10x (2 threads) as fast (pairwise
-medians of 3 rounds; another session's 4 rounds: 1.06x and 1.00x):
-benchmarks/friction_pass.py times it with and without, side by side. Only the friction pass uses it: the same prefetches in the frictionless pass
+Why: the friction pass walks the half list in memory order, one layer of cells after the other,
+and reads the particles j of the next layer as it goes, a layer ahead of the rows themselves;
+on a machine whose shared cache is busy with other work they come from memory: on the 2-core
+AMD EPYC VM the pass took 1.7-2x per contact on the whole bed what it takes with its rows in
+the core's own cache (benchmarks/friction_pass.py). Asking for the next layer's particles some
+rows ahead cuts the pass there to 0.79-0.93 of its time without (medians of 3 runs of the pass
+alone, side by side); in whole steps of the hooke+friction benchmark the gain is within the
+VM's noise: rate with / without 0.94-1.15 (1 thread) and 0.87-1.10 (2 threads) as medians of 4
+runs of 3-8 rounds, 1.03 / 1.02 in the longest (benchmarks/friction_pass.py times both). Only
+the friction pass uses it: the same prefetches in the frictionless pass
 (kernels.pairs._half_rows, whose rows cost a third as much) slowed the whole step of the
-linear-spring case to 0.84 of its rate at one thread and 0.95 at two (pairwise medians of
-4 alternating rounds of 1000 steps, AMD EPYC).
+linear-spring case to 0.84 of its rate at one thread and 0.95 at two (pairwise medians of 4
+alternating rounds of 1000 steps, AMD EPYC).
 
 Private numba kernels on plain arrays (see :mod:`dem.kernels`)."""
 
