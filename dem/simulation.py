@@ -33,6 +33,14 @@ from .threads import ThreadGovernor
 
 __all__ = ["Simulation", "DemInstability", "WallBreach", "contact_time", "time_step"]
 
+#: Software prefetch in the friction pass (dem.kernels.prefetch) from this many particles on.
+#: Measured on the AMD EPYC VM: a 1,441-grain wet layer of the campaign (its data, ~0.5 MB,
+#: fit in a core's cache) ran 1.065x slower with it (pairwise median of 5 rounds of 3000 steps,
+#: 1 and 2 threads alike); the 32,769-sphere paper bed (~12 MB) runs its pass alone in
+#: 0.79-0.93 of the time, whole steps 0.87-1.15x as fast (within noise). Sizes in between are
+#: not measured: the threshold lies between the two.
+PREFETCH_MIN_PARTICLES = 16384
+
 
 class DemInstability(RuntimeError):
     """A stage went unstable; the message names the step, time, particle and a smaller dt."""
@@ -177,9 +185,9 @@ class Simulation:
                              self.on_contact)
                             if self.bridged else (0.0, 0.0, 0.0, False))
         # software prefetch in the friction pass's scan (dem.kernels.prefetch: the same
-        # results, less time waiting on memory); benchmarks/friction_pass.py turns it off to
-        # measure what it gains
-        self.prefetch = True
+        # results), on scenes too large for a core's cache; benchmarks/friction_pass.py turns
+        # it on and off to measure what it gains
+        self.prefetch = self.state.n >= PREFETCH_MIN_PARTICLES
         self._alloc(x_ref)
 
     # -- arrays --------------------------------------------------------------------------
@@ -239,6 +247,10 @@ class Simulation:
                             "particles, in one pass")
             out["bridges"] = ("form on contact, break beyond the rupture distance (a state per "
                               "pair)" if self.on_contact else "act within the rupture distance")
+        if self.friction and self.half:
+            out["prefetch"] = (f"on ({self.state.n} particles >= {PREFETCH_MIN_PARTICLES})"
+                               if self.prefetch else
+                               f"off ({self.state.n} particles < {PREFETCH_MIN_PARTICLES})")
         return out
 
     def rebuild(self, at=None):

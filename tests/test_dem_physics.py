@@ -283,6 +283,46 @@ def test_blocked_friction_pass_equals_the_row_by_row_one(rng, law, wet, big):
             np.testing.assert_array_equal(a, b, err_msg=name)
 
 
+@pytest.mark.parametrize("wet", [False, True], ids=["dry", "wet-contact"])
+def test_prefetch_changes_no_bit_of_a_run_and_is_on_for_large_scenes_only(rng, monkeypatch,
+                                                                           wet):
+    """Software prefetch (dem.kernels.prefetch) only moves data into the caches: 100 steps of
+    a frictional (and wet) packing from the same start give the same positions, velocities,
+    spins and springs with it and without. The engine turns it on from
+    PREFETCH_MIN_PARTICLES on (measured: the campaign's small layers ran slower with it) and
+    says so in the effects plan."""
+    import dem.simulation as S
+
+    g = np.stack(np.meshgrid(*[np.arange(12)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    x = (g + 0.5) * 0.95 * D + rng.uniform(-0.01, 0.01, g.shape) * D
+    n = len(x)
+    r = D / 2 * (1 - 0.1 * rng.uniform(0, 1, n))
+    m = RHO * 4 / 3 * math.pi * r**3
+    v0, w0 = rng.normal(0, 0.3, (n, 3)), rng.normal(0, 100.0, (n, 3))
+    coh = ({"surface_tension_Npm": 0.072, "contact_angle_deg": 10.0, "bridge_volume_m3": 2e-9,
+            "formation": "contact"} if wet else None)
+    sc = scene(e=0.8, dtf=0.02, friction={"mu_pp": 0.5, "mu_pw": 0.5}, cohesion=coh)
+
+    def run(threshold):
+        monkeypatch.setattr(S, "PREFETCH_MIN_PARTICLES", threshold)
+        st = State.new(x, r, m, v=v0)
+        st.w[:] = w0
+        sim = Simulation(sc, st, skin=0.2 * D)
+        sim.run(100)
+        return sim
+
+    on, off = run(n), run(n + 1)
+    assert on.prefetch and not off.prefetch
+    assert on.effects_plan()["prefetch"].startswith("on") and \
+        off.effects_plan()["prefetch"].startswith("off")
+    assert on.n_rebuilds > 1  # the lists were rebuilt on the way: springs carried over
+    for name in ("x", "v", "w"):
+        np.testing.assert_array_equal(getattr(on.state, name), getattr(off.state, name))
+    np.testing.assert_array_equal(on.hist_h, off.hist_h)
+    np.testing.assert_array_equal(on.hvalid, off.hvalid)
+    assert S.Simulation(sc, State.new(x, r, m)).prefetch == (n >= S.PREFETCH_MIN_PARTICLES)
+
+
 def test_sphere_resting_on_a_plane_overlaps_mg_over_k():
     plane = {"type": "plane", "point_m": [0, 0, 0], "normal": [0, 0, 1]}
     g = 9.80665

@@ -15,7 +15,8 @@ runs of 3-8 rounds, 1.03 / 1.02 in the longest (benchmarks/friction_pass.py time
 the friction pass uses it: the same prefetches in the frictionless pass
 (kernels.pairs._half_rows, whose rows cost a third as much) slowed the whole step of the
 linear-spring case to 0.84 of its rate at one thread and 0.95 at two (pairwise medians of 4
-alternating rounds of 1000 steps, AMD EPYC).
+alternating rounds of 1000 steps, AMD EPYC). And on a scene whose data fit in a core's cache
+there is nothing to fetch: the engine uses it from dem.simulation.PREFETCH_MIN_PARTICLES on.
 
 Private numba kernels on plain arrays (see :mod:`dem.kernels`)."""
 
