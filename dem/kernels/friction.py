@@ -277,6 +277,16 @@ def _block_bridges(GB, nb, gc, volume):
         GB[_B_A2 + k] = fc * (d2 * inv)
 
 
+@njit(inline="always", **NJIT)
+def _prefetch_particle(a, x, v, w, f, tq):
+    """Prefetch particle a's position, velocity, spin, force and torque rows."""
+    _prefetch(x, a)
+    _prefetch(v, a)
+    _prefetch(w, a)
+    _prefetch(f, a)
+    _prefetch(tq, a)
+
+
 @njit(**NJIT)
 def _half_rows_friction_blocked(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law, kn, estar,
                                 kt_ratio, mu, dt, hist, valid, f, tq, maxov, i0, i1, G, P, J,
@@ -313,18 +323,9 @@ def _half_rows_friction_blocked(x, v, w, r, inv2r, hstart, hnbr, damp, reff, law
             if hi - lo > _U(_BLOCK) - max(nc, nb):
                 break
             if pf:
-                a = _U(min(i1 + int((ii - i0) * scale) + _AHEAD_NEXT, last))
-                _prefetch(x, a)
-                _prefetch(v, a)
-                _prefetch(w, a)
-                _prefetch(f, a)
-                _prefetch(tq, a)
-                a = _U(min(ii + _AHEAD_SAME, last))
-                _prefetch(x, a)
-                _prefetch(v, a)
-                _prefetch(w, a)
-                _prefetch(f, a)
-                _prefetch(tq, a)
+                _prefetch_particle(_U(min(i1 + int((ii - i0) * scale) + _AHEAD_NEXT, last)),
+                                   x, v, w, f, tq)
+                _prefetch_particle(_U(min(ii + _AHEAD_SAME, last)), x, v, w, f, tq)
                 q = _U(min(hstart[min(ii + _AHEAD_ROWS, i1)], last_entry))
                 _prefetch(hnbr, q)
                 _prefetch(hist, q)
