@@ -222,6 +222,36 @@ def realisation_scans(impacts, layer_slip: dict, g: float = G) -> list[dict]:
             for seed in seeds]
 
 
+def own_angle_fits(impacts, layer_slip: dict, g: float = G) -> list[dict]:
+    """labkit's likelihood fit of k (labkit.model.fit_k_from_shots: probit threshold with a
+    scatter s, its interval integrated over s) with each shot's theta_m its own layer's slip
+    angle (``layer_slip[(W, seed)]`` [deg], taken as exact), on the DEM's alpha_peak [m/s2]:
+    all the shots, then each realisation (layer seed) alone where there are several. The
+    shots of a layer that never slipped have no angle: left out, and counted in
+    ``no angle``. Rows: shots, n, collapse, status, k, k_low, k_high (68 %), k95 (95 %),
+    s [m/s2], no angle, message."""
+    from labkit.model import fit_k_from_shots
+
+    seeds = sorted({s["seed"] for s in impacts})
+    groups = [("all", impacts)]
+    if len(seeds) > 1:
+        groups += [(f"realisation (seed) {seed} alone", [s for s in impacts if s["seed"] == seed])
+                   for seed in seeds]
+    rows = []
+    for label, sel in groups:
+        have = [s for s in sel if layer_slip.get((s["W"], s["seed"])) is not None]
+        fit = fit_k_from_shots([s["alpha_peak_dem_mps2"] for s in have],
+                               [s["theta_deg"] for s in have],
+                               [s["outcome"] == "collapse" for s in have],
+                               [layer_slip[(s["W"], s["seed"])] for s in have], g)
+        rows.append({"shots": label, "n": fit.n, "collapse": fit.n_collapse,
+                     "status": fit.status, "k": fit.k, "k_low": fit.k_low,
+                     "k_high": fit.k_high, "k95": f"{fit.k95[0]:.3g}-{fit.k95[1]:.3g}",
+                     "s [m/s2]": fit.s_mps2, "no angle": len(sel) - len(have),
+                     "message": fit.message})
+    return rows
+
+
 def write_campaign_report(campaign_dir, report_dir, labkit_report=None) -> Path:
     """Figures and ``index.html`` for a campaign folder written by :func:`dem.campaign
     .run_campaign`; ``labkit_report``: the folder of ``labkit report`` on it (for its k)."""
@@ -267,6 +297,7 @@ def write_campaign_report(campaign_dir, report_dir, labkit_report=None) -> Path:
              dict(theta_m="the mean slip angle of the shot's W (what a lab has)",
                   **k_scan(wet_imp, lambda s: mean_slip.get(s["W"])))]
     scans += realisation_scans(wet_imp, layer_slip)
+    own_fits = own_angle_fits(wet_imp, layer_slip) if wet_imp else []
     if k_shots is None and scans[0].get("n"):
         k_shots = scans[0]["k_mid"]
     figs = [(_fig_theta(summary, tilts, out),
@@ -356,6 +387,12 @@ unchanged.</p>
 <p>The block model's k by counting (wet shots; the k range whose boundary misclassifies the
 fewest outcomes; no scatter model){realisations}:</p>
 {_table(scans)}
+<p>labkit's likelihood fit (probit, the same as its k from the shots) on the same wet shots with
+each shot's theta_m its own layer's slip angle instead of its W's mean (what only a simulation
+knows; the DEM's alpha_peak, as in the counting above): all of them, then each realisation
+alone. Shots of a layer that never slipped have no angle and are left out (column "no
+angle").</p>
+{_table(own_fits) if own_fits else "<p>No wet impacts.</p>"}
 {holds_html}
 {_table(per_w)}
 <p>Controls (the layer held at the angle, no projectile; the largest excursion of the base record

@@ -266,3 +266,37 @@ def test_k_by_counting_finds_the_block_models_boundary():
     edge2 = g * math.sin(math.radians(10)) / math.sin(math.radians(50))
     assert edge2 / 21 <= rows[1]["k_low"] < edge2 / 21 * step
     assert realisation_scans(shots, slip, g) == []
+
+
+def test_own_angle_fit_recovers_k_from_block_model_shots(rng):
+    """own_angle_fits (labkit's probit likelihood, each shot's theta_m its own layer's slip
+    angle): shots drawn from the block model (paper: collapse where k alpha_peak > g sin(theta_m
+    - theta) / sin(theta_m), threshold scatter s) on 3 layers that slipped at 55, 62 and 70 deg,
+    k = 0.03, s = 0.5 m/s2: the fit of all the shots holds 0.03 in its 95 % interval and lies
+    within 10 % of it, each layer's alone within 25 %; a fourth layer that never slipped gives
+    its shots no angle."""
+    from dem.campaign_report import own_angle_fits
+
+    g, k, s_true = 9.80665, 0.03, 0.5
+    slip = {(0.0069, 1): 55.0, (0.0069, 2): 62.0, (0.0069, 3): 70.0, (0.0069, 4): None}
+    shots = []
+    for (W, seed), tm in slip.items():
+        tm_draw = 60.0 if tm is None else tm
+        for _ in range(60):
+            th = rng.uniform(tm_draw - 25.0, tm_draw - 2.0)
+            a = rng.uniform(10.0, 150.0)
+            edge = g * math.sin(math.radians(tm_draw - th)) / math.sin(math.radians(tm_draw))
+            shots.append(_shot(a, th, seed, k * a - edge + rng.normal(0, s_true) > 0, W))
+    rows = own_angle_fits(shots, slip, g)
+    assert [r["shots"] for r in rows] == ["all"] + [f"realisation (seed) {i} alone"
+                                                    for i in (1, 2, 3, 4)]
+    assert rows[0]["n"] == 180 and rows[0]["no angle"] == 60
+    assert rows[4]["n"] == 0 and rows[4]["status"] == "too_few"
+    lo, hi = map(float, rows[0]["k95"].split("-"))
+    assert rows[0]["status"] == "fit" and lo < k < hi and abs(rows[0]["k"] / k - 1) < 0.1
+    for r in rows[1:4]:  # 60 shots each: k within 25 % (the 55 and 70 deg layers given
+        # each other's angle: k x2.0 and x0.24)
+        assert r["status"] == "fit" and abs(r["k"] / k - 1) < 0.25, r
+        assert 0 < r["collapse"] < r["n"] and r["k_low"] < r["k"] < r["k_high"]
+    assert own_angle_fits(shots[:60], slip, g)[0]["shots"] == "all"  # one seed: one row
+    assert len(own_angle_fits(shots[:60], slip, g)) == 1
