@@ -209,17 +209,21 @@ def k_scan(impacts, slip_of, g: float = G, k_grid=None) -> dict:
             "k_mid": float(np.sqrt(k[best].min() * k[best].max()))}
 
 
+def _realisations(impacts) -> list[tuple[int, list[dict]]]:
+    """(seed, its shots) for each realisation (layer seed) of ``impacts``; empty with one."""
+    seeds = sorted({s["seed"] for s in impacts})
+    if len(seeds) < 2:
+        return []
+    return [(seed, [s for s in impacts if s["seed"] == seed]) for seed in seeds]
+
+
 def realisation_scans(impacts, layer_slip: dict, g: float = G) -> list[dict]:
     """:func:`k_scan` of each realisation (layer seed) alone, with its layers' own slip angles
     (``layer_slip[(W, seed)]`` [deg]): the spread of k between realisations of one campaign,
     which a fit that holds each W's theta_m as exact does not see. Empty with one seed."""
-    seeds = sorted({s["seed"] for s in impacts})
-    if len(seeds) < 2:
-        return []
     return [dict(theta_m=f"realisation (seed) {seed} alone: its layers' own slip angles",
-                 **k_scan([s for s in impacts if s["seed"] == seed],
-                          lambda s: layer_slip.get((s["W"], s["seed"])), g))
-            for seed in seeds]
+                 **k_scan(sel, lambda s: layer_slip.get((s["W"], s["seed"])), g))
+            for seed, sel in _realisations(impacts)]
 
 
 def own_angle_fits(impacts, layer_slip: dict, g: float = G) -> list[dict]:
@@ -232,11 +236,8 @@ def own_angle_fits(impacts, layer_slip: dict, g: float = G) -> list[dict]:
     s [m/s2], no angle, message."""
     from labkit.model import fit_k_from_shots
 
-    seeds = sorted({s["seed"] for s in impacts})
-    groups = [("all", impacts)]
-    if len(seeds) > 1:
-        groups += [(f"realisation (seed) {seed} alone", [s for s in impacts if s["seed"] == seed])
-                   for seed in seeds]
+    groups = [("all", impacts)] + [(f"realisation (seed) {seed} alone", sel)
+                                   for seed, sel in _realisations(impacts)]
     rows = []
     for label, sel in groups:
         have = [s for s in sel if layer_slip.get((s["W"], s["seed"])) is not None]

@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import json
 import math
-import statistics
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -62,10 +61,6 @@ LAB_LAYER_GRAINS = 70.0
 LAB_PROJECTILE_D_M = 6e-3
 #: The lab's accelerometer sampling rate [Hz] (paper: 50 kS/s), on the scaled clock.
 LAB_RATE_HZ = 5e4
-#: sigma of a normal distribution over its median absolute deviation, 1 / Phi^-1(3/4) [-]
-#: (1.482602218505602, the value labkit.reduce's robust noise uses: the shots' quiet test and
-#: labkit's onset rule measure sigma alike, without the campaign importing labkit's reduction).
-MAD_TO_SIGMA = 1.0 / statistics.NormalDist().inv_cdf(0.75)
 #: Packing fraction of the poured, wetted layer, to size the grain count [-] (measured: 0.499 -
 #: 0.509 for the default layer, seeds 1 and 2; the layer's thickness then comes out at its
 #: nominal value, plus ~0.3 d of surface roughness in the 98 % quantile of the grains' tops).
@@ -318,12 +313,17 @@ def lab_time_scale(projectile_d_m: float) -> float:
 
 def baseline_departure(accel) -> float:
     """The largest departure of a record from its median, in robust standard deviations
-    (1.4826 MAD) [-]: 0 for a constant record, inf for one whose MAD is 0 but not constant."""
+    (1.4826 MAD) [-]: 0 for a constant (or empty) record, inf for one whose MAD is 0 but not
+    constant. The median and sigma are labkit's own (labkit.reduce.robust_noise, what its
+    onset rule measures a record's noise with), so the shots' quiet test and a lab's
+    reduction of the same record agree."""
+    from labkit.reduce import robust_noise
+
     a = np.asarray(accel, dtype=np.float64)
-    med = float(np.median(a))
-    dev = np.abs(a - med)
-    sigma = MAD_TO_SIGMA * float(np.median(dev))
-    top = float(dev.max()) if len(dev) else 0.0
+    if not len(a):
+        return 0.0
+    med, sigma = robust_noise(a)
+    top = float(np.abs(a - med).max())
     if sigma == 0.0:
         return 0.0 if top == 0.0 else math.inf
     return top / sigma
