@@ -13,6 +13,7 @@ import pandas as pd
 from .attenuation import PAPER_ATTENUATION, AttenuationLaw
 from .campaign import IngestResult, fit_mask, has_flag, ingest_campaign, late_peak_lines
 from .model import (
+    AIC_INDISTINCT,
     PAPER_PLATEAU_W,
     Base,
     KEstimate,
@@ -27,6 +28,7 @@ from .model import (
 )
 
 __all__ = ["Analysis", "conditions_table", "analyse_campaign", "analyse_ingest",
+           "criteria_comparison", "json_safe", "AIC_INDISTINCT",
            "k_shots_text", "THETA_M_MODES"]
 
 #: The rules for theta_m in the shot fit.
@@ -232,6 +234,45 @@ def analyse_ingest(ing: IngestResult, *, law: AttenuationLaw | None = None,
                      "theta_m(0) describe a different failure there (paper, Sec. 3).")
     return Analysis(ing, tm_tbl, plateau, conditions_table(shots), law, base, k_lin, k_mc,
                     fit, tuple(w_range), usable, notes, theta_m_mode, excluded)
+
+
+def json_safe(x):
+    """NaN and infinities as null (JSON has neither), recursively through dicts and lists."""
+    if isinstance(x, dict):
+        return {k: json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [json_safe(v) for v in x]
+    if isinstance(x, float) and not np.isfinite(x):
+        return None
+    return x
+
+
+def criteria_comparison(an: Analysis, level: float | None = None) -> dict:
+    """Fit every collapse criterion (:mod:`labkit.model.criteria`) to the shots of the k fit
+    (the same shots, theta_m and rule as :attr:`Analysis.shot_fit`) and compare them.
+
+    Returns :func:`labkit.model.compare_criteria`'s dict, with ``n_without_record`` (fitted
+    shots whose record could not be read for the criteria: none in a normal ingest) and the
+    theta_m rule.
+    """
+    from .model import ONE_SIGMA, compare_criteria
+
+    shots = an.fit_shots
+    have = shots["run_id"].isin(list(an.ingest.pulses)).to_numpy()
+    use = shots[have]
+    if an.theta_m_mode == "plateau":
+        tm, tm_err = an.plateau["mean_deg"], an.plateau["sem_deg"]
+    else:
+        tm = theta_m_at(use["W"].to_numpy(), an.theta_m_tbl)[0]
+        tm_err = None
+    out = compare_criteria([an.ingest.pulses[r] for r in use["run_id"]],
+                           use["theta_deg"].to_numpy(),
+                           (use["outcome"] == "collapse").to_numpy(), tm,
+                           an.ingest.campaign.setup.gravity_mps2, theta_m_err_deg=tm_err,
+                           run_ids=list(use["run_id"]), level=level or ONE_SIGMA)
+    out["n_without_record"] = int((~have).sum())
+    out["theta_m_mode"] = an.theta_m_mode
+    return out
 
 
 def interval_note(fit) -> str | None:

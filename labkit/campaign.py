@@ -29,6 +29,7 @@ from .io.campaign import (
     sha256_file,
 )
 from .io.waveform import read_waveform
+from .model.criteria import pulse_features
 from .reduce import ReductionParams, params_from_setup, reduce_trace
 
 __all__ = ["IngestResult", "ingest_campaign", "write_ingest", "SHOT_COLUMNS",
@@ -57,6 +58,8 @@ class IngestResult:
     examples: dict = field(default_factory=dict)  # run_id -> (Trace, PeakResult)
     #: what the run sheet's values say in words (W beyond the pendular regime, W in percent)
     notes: list = field(default_factory=list)
+    #: run_id -> what the collapse criteria read of its record (labkit.model.criteria)
+    pulses: dict = field(default_factory=dict)
 
     @property
     def n_rejected(self) -> int:
@@ -183,9 +186,12 @@ def ingest_campaign(root, *, reduction: dict | None = None, progress: bool = Tru
             results.append(_reduce_one(t))
             bar.update()
     bar.close()
-    for row, mrow in results:
+    pulses = {}
+    for row, mrow, feats in results:
         if row is not None:
             rows.append(row)
+            if feats is not None:
+                pulses[row["run_id"]] = feats
         manifest.append(mrow)
     examples = _pick_examples(root, rows, setup, params, keep_examples)
     # files in the folder that nobody refers to
@@ -200,7 +206,7 @@ def ingest_campaign(root, *, reduction: dict | None = None, progress: bool = Tru
     theta_m = camp.theta_m[["W", "theta_m_deg"]].copy()
     notes = water_content_notes(camp.runs)
     return IngestResult(camp, shots, pd.DataFrame(manifest, columns=MANIFEST_COLUMNS),
-                        theta_m, params, examples, notes=notes)
+                        theta_m, params, examples, notes=notes, pulses=pulses)
 
 
 def _n_workers(workers: int | None, n_tasks: int) -> int:
@@ -268,7 +274,7 @@ def _reduce_one(task):
             msg = f"{rel}: {exc}"
         msg = f"{RUNS_FILE} line {run['line']} (run_id {run['run_id']!r}): {msg}"
         return None, _manifest_row(rel, "waveform", "rejected", msg, run["run_id"],
-                                   run["line"])
+                                   run["line"]), None
     th = run.get("thickness_mm")
     thickness = th if th is not None and not pd.isna(th) else setup.layer_thickness_m * 1e3
     sp = run.get("speed_mps")
@@ -291,10 +297,13 @@ def _reduce_one(task):
         "n_samples": tr.stats.npts, "format": tr.stats.labkit.format,
         "sha256": sha256_file(path),
     }
+    pulse = res.extra.pop("pulse_mps2", None)
+    feats = (pulse_features(pulse, tr.stats.sampling_rate, setup.gravity_mps2)
+             if pulse is not None and len(pulse) else None)
     mrow = _manifest_row(rel, "waveform", "accepted",
                          ("flags: " + ", ".join(res.flags)) if res.flags else "",
                          run["run_id"], run["line"])
-    return row, mrow
+    return row, mrow, feats
 
 
 def _pick_examples(root, rows, setup, params, n):

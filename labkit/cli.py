@@ -31,6 +31,8 @@ COMMANDS = {
     "ingest": "check and reduce a campaign folder into shots.csv",
     "k": "k +/- dk from the attenuation law (paper, Sec. 4.2)",
     "report": "HTML report of a campaign (phase diagrams, k, tables)",
+    "criteria": "which part of the pulse predicts collapse: peak, Newmark's sliding block, "
+                "impulse, Arias intensity, fitted and compared by AIC",
     "synth": "write a synthetic campaign with known truth",
     "demo": "synth -> ingest -> phase diagrams -> k -> report",
 }
@@ -262,6 +264,17 @@ def _add_report(s):
     _reduction_args(s)
 
 
+def _add_criteria(s):
+    s.add_argument("campaign", type=Path)
+    s.add_argument("--json", action="store_true",
+                   help="print one JSON object: {criteria: {name: {...}}, preferred, ...}")
+    s.add_argument("--data-root", type=Path, action="append", default=[], metavar="DIR",
+                   help="a folder outside the campaign where its waveforms may lie")
+    _model_args(s)
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    _reduction_args(s)
+
+
 def _add_synth(s):
     from .synth import FORMATS, SynthConfig
 
@@ -292,6 +305,14 @@ def _add_synth(s):
     s.add_argument("--clip-fraction", type=float, default=d.clip_fraction,
                    help="fraction of clipped shots")
     s.add_argument("--duration", type=float, default=d.duration_s, help="record length [s]")
+    s.add_argument("--pulse-ms", type=_pair, default=None, metavar="MIN,MAX",
+                   help="each shot's pulse duration drawn log-uniformly in MIN..MAX [ms] "
+                        f"(default: all {d.pulse_s * 1e3:g} ms)")
+    s.add_argument("--criterion", choices=["peak", "newmark"], default=d.criterion,
+                   help="what decides each outcome: the peak (the paper's block model) or "
+                        "Newmark's sliding block with --critical-displacement (default peak)")
+    s.add_argument("--critical-displacement-um", type=_positive(">0", "um"), default=None,
+                   help="D_c of the newmark criterion [um]")
     s.add_argument("--formats", type=lambda t: tuple(t.split(",")), default=d.formats,
                    help=f"waveform formats in rotation, from {','.join(FORMATS)}")
 
@@ -304,7 +325,7 @@ def _add_demo(s):
 
 
 _ADDERS = {"pick": _add_pick, "ingest": _add_ingest, "k": _add_k, "report": _add_report,
-           "synth": _add_synth, "demo": _add_demo}
+           "criteria": _add_criteria, "synth": _add_synth, "demo": _add_demo}
 
 
 def _parser(cmd: str | None = None) -> argparse.ArgumentParser:
@@ -340,7 +361,11 @@ def _synth_config(a):
                        shots_max=int(a.shots[1]), alpha_mean_mps2=a.alpha_mean,
                        alpha_sd_mps2=a.alpha_sd, threshold_scatter_mps2=a.scatter,
                        noise_mps2=a.noise, drift_mps3=a.drift, hum_mps2=a.hum,
-                       clip_fraction=a.clip_fraction, duration_s=a.duration, formats=a.formats)
+                       clip_fraction=a.clip_fraction, duration_s=a.duration, formats=a.formats,
+                       pulse_s_range=(tuple(x * 1e-3 for x in a.pulse_ms) if a.pulse_ms
+                                      else ()),
+                       criterion=a.criterion,
+                       critical_displacement_m=(a.critical_displacement_um or 0.0) * 1e-6)
 
 
 # --------------------------------------------------------------------------------- commands
@@ -570,6 +595,57 @@ def _cmd_report(a, command: str) -> int:
     return 1 if an.ingest.n_rejected else 0
 
 
+def criteria_text(cmp: dict) -> list[str]:
+    """The criteria comparison as the lines the terminal prints."""
+    from .analysis import _g
+
+    lvl = f"{cmp['level']:.0%}"
+    lines = [f"{'criterion':9} {'k (' + lvl + ')':28} {'threshold (' + lvl + ')':34} "
+             f"{'s [m/s2]':>9} {'log L':>8} {'AIC':>8} {'dAIC':>6} misclassified"]
+    for name, f in cmp["criteria"].items():
+        if f["status"] == "too_few":
+            lines.append(f"{name:9} not fitted: {f['message']}")
+            continue
+        unit = "" if f["k_unit"] == "-" else f" {f['k_unit']}"
+        k = f"{_g(f['k'])} ({_g(f['k_low'])}-{_g(f['k_high'])}){unit}"
+        if math.isfinite(f["threshold"]):
+            thr = (f"{_g(f['threshold'])} ({_g(f['threshold_low'])}-"
+                   f"{_g(f['threshold_high'])}) {f['threshold_unit']}")
+        else:
+            thr = "-"
+        d = cmp["delta_aic"].get(name, float("nan"))
+        lines.append(f"{name:9} {k:28} {thr:34} {_g(f['s_mps2']):>9} {f['loglik']:8.2f} "
+                     f"{f['aic']:8.2f} {d:6.2f} {len(f['misclassified'])} of {f['n']}")
+    lines.append(f"verdict: {cmp['verdict']}")
+    for name, f in cmp["criteria"].items():
+        if f["status"] != "too_few" and f["message"] != "maximum likelihood":
+            lines.append(f"note: {name}: {f['message']}")
+    return lines
+
+
+def _cmd_criteria(a) -> int:
+    from .analysis import analyse_campaign, criteria_comparison, json_safe
+
+    an = analyse_campaign(a.campaign, reduction=_reduction_overrides(a), progress=not a.quiet,
+                          w_range=tuple(a.w_range), n_draws=2000,
+                          theta_m_mode=_theta_m_mode(a), data_roots=a.data_root)
+    cmp = criteria_comparison(an)
+    if a.json:
+        print(json.dumps(json_safe(cmp), indent=1, allow_nan=False))
+    else:
+        d0, d1 = cmp["durations_s"]
+        n = next(iter(cmp["criteria"].values()))["n"]
+        print(f"labkit criteria: {n} shots of the k fit ({len(an.ingest.shots)} reduced), "
+              f"theta_m "
+              f"{an.theta_m_mode}; pulse durations {d0 * 1e3:.3g}-{d1 * 1e3:.3g} ms "
+              "(full width at half the peak)")
+        for line in criteria_text(cmp):
+            print(f"  {line}")
+    for n in an.notes:
+        print(f"  note: {n}", file=sys.stderr)
+    return 1 if an.ingest.n_rejected else 0
+
+
 def _cmd_synth(a) -> int:
     from .synth import write_campaign
 
@@ -617,6 +693,8 @@ def main(argv: list[str] | None = None) -> int:
             return _cmd_k(args)
         if args.cmd == "report":
             return _cmd_report(args, command)
+        if args.cmd == "criteria":
+            return _cmd_criteria(args)
         if args.cmd == "synth":
             return _cmd_synth(args)
         if args.cmd == "demo":

@@ -22,10 +22,10 @@ from PIL import Image  # noqa: E402  (matplotlib's own dependency)
 
 from .atomic import atomic_path  # noqa: E402
 from .constants import STANDARD_GRAVITY_MPS2  # noqa: E402
-from .model import collapse_boundary  # noqa: E402
+from .model import collapse_boundary, collapse_margin  # noqa: E402
 
 __all__ = ["theta_w_diagram", "alpha_theta_diagram", "waveform_figure", "save_figure",
-           "shot_figures", "CLASS_STYLE"]
+           "shot_figures", "criteria_figure", "CLASS_STYLE"]
 
 #: Marker style of each class of condition / shot.
 CLASS_STYLE = {
@@ -283,3 +283,44 @@ def shot_figures(shots, out_dir, window_ms: tuple = (-3.0, 12.0), dpi: int = 80)
         paths[rid] = p
     plt.close(fig)
     return paths
+
+
+def criteria_figure(shots: pd.DataFrame, slides_m, theta_m_deg: float, k_peak: float,
+                    k_newmark: float, d_c_m: float, g: float):
+    """alpha_peak-theta with the peak criterion's boundary beside the Newmark slide D-theta
+    with its threshold D_c (issue 24). Shots that do not slide (D = 0) are drawn on the
+    lower edge's band, said in the axis label."""
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
+    th = shots["theta_deg"].to_numpy()
+    a = shots["alpha_peak_mps2"].to_numpy()
+    d = np.asarray(slides_m, float)
+    coll = (shots["outcome"] == "collapse").to_numpy()
+    pos = d[d > 0]
+    floor = (pos.min() / 10 if pos.size else (d_c_m / 100 if d_c_m > 0 else 1e-12))
+    for sel, style in ((~coll, CLASS_STYLE["crater"]), (coll, CLASS_STYLE["collapse"])):
+        ax1.scatter(th[sel], a[sel], s=22, **style)
+        ax2.scatter(th[sel], np.where(d[sel] > 0, d[sel], floor), s=22, **style)
+    lo = float(th.min()) - 1.5 if th.size else 0.0  # (no marker cut by the axis)
+    grid = np.linspace(max(lo, 0.0), theta_m_deg - 1e-3, 200)
+    if np.isfinite(k_peak) and k_peak > 0:
+        ax1.plot(grid, collapse_margin(grid, theta_m_deg, g) / k_peak, "k-", lw=1,
+                 label=f"peak boundary, k = {k_peak:.3g}")
+    ax1.set_ylim(0, max(float(a.max()) * 1.15 if a.size else 1.0, 1e-3))
+    ax1.set_xlabel(r"$\theta$ [deg]")
+    ax1.set_ylabel(r"$\alpha_{peak}$ [m/s$^2$]")
+    ax1.set_title("peak criterion (the paper's)", fontsize=9)
+    if np.isfinite(d_c_m) and d_c_m > floor * 2:
+        ax2.axhline(d_c_m, color="k", lw=1, label=f"$D_c$ = {d_c_m:.3g} m")
+    elif np.isfinite(d_c_m):  # said, not drawn off the axis
+        ax2.plot([], [], " ", label=f"$D_c$ = {d_c_m:.2g} m (below the axis)")
+    ax2.axhspan(floor / 2, floor * 2, color="0.9", zorder=0)
+    ax2.set_yscale("log")
+    ax2.set_ylim(floor / 2, max(float(pos.max()) * 3 if pos.size else floor * 10, floor * 10))
+    ax2.set_xlabel(r"$\theta$ [deg]")
+    ax2.set_ylabel("Newmark slide D [m] (grey band: D = 0)")
+    ax2.set_title(f"sliding block, k = {k_newmark:.3g}", fontsize=9)
+    for ax in (ax1, ax2):
+        ax.set_xlim(lo, theta_m_deg + 0.5)
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=3, fontsize=7,
+                  frameon=False)
+    return fig

@@ -22,16 +22,18 @@ import numpy as np
 import pandas as pd
 
 from . import __version__
-from .analysis import Analysis, k_shots_text
+from .analysis import AIC_INDISTINCT, Analysis, json_safe, k_shots_text
 from .atomic import atomic_write_text
 from .figures import (
     alpha_theta_diagram,
+    criteria_figure,
     save_figure,
     shot_figures,
     shot_file_name,
     theta_w_diagram,
     waveform_figure,
 )
+from .model import theta_m_at
 from .reduce import FLAG_DESCRIPTIONS
 
 __all__ = ["write_report", "k_summary", "versions"]
@@ -201,6 +203,7 @@ def write_report(a: Analysis, out_dir, *, title: str | None = None, command: str
     examples = [(rid, ex.trace, ex.result, ex.outcome) for rid, ex in ing.examples.items()]
     f3 = save_figure(waveform_figure(examples), out / "waveforms") if examples else None
     write_shot_figures(ing, out / "shots")
+    crit_html, f4 = _criteria_section(a, out)
     # tables
     budget = pd.DataFrame([{"input": n, "share_of_variance": 0.0 if abs(v) < 1e-12 else v,
                             "dk_dx": a.k_linear.partials.get(n)}
@@ -373,6 +376,7 @@ s<sub>max</sub> the largest margin among the shots) and over &theta;<sub>m</sub>
 error): on campaigns from an independent generator this interval holds the true k at its level,
 separated campaigns included, where a profile-likelihood interval (s maximised) held it in only
 25-73 % (benchmarks/shot_coverage.py).</p>
+{crit_html}
 <h2>&theta;<sub>m</sub>(W)</h2>
 {_table(a.theta_m_tbl)}
 <p>{cons_text}</p>
@@ -402,6 +406,87 @@ collapse of an inclined wet granular layer".</p>
 """
     atomic_write_text(out / "index.html", body)
     paths["index.html"] = out / "index.html"
-    for p in f1 + f2 + (f3 or []):
+    for p in f1 + f2 + (f3 or []) + (f4 or []):
         paths[p.name] = p
+    paths["criteria.json"] = out / "criteria.json"
     return paths
+
+
+def _criteria_section(a: Analysis, out: Path):
+    """The section 'Which part of the pulse collapses the layer' (issue 24): the criteria
+    table, alpha_peak-theta beside the Newmark slide D-theta; writes criteria.json."""
+    from .analysis import criteria_comparison
+    from .model import shot_slides
+
+    cmp = criteria_comparison(a)
+    atomic_write_text(out / "criteria.json",
+                      json.dumps(json_safe(cmp), indent=1, allow_nan=False) + "\n")
+    crit = cmp["criteria"]
+    lvl = f"{cmp['level']:.0%}"
+    rows = []
+    for name, f in crit.items():
+        if f["status"] == "too_few":
+            rows.append({"criterion": name, f"k ({lvl} interval)": f["message"]})
+            continue
+        unit = "" if f["k_unit"] == "-" else f" {f['k_unit']}"
+        thr = (f"{readable(f['threshold'])} ({readable(f['threshold_low'])} - "
+               f"{readable(f['threshold_high'])}) {f['threshold_unit']}"
+               if np.isfinite(f["threshold"]) else "none")
+        rows.append({
+            "criterion": name,
+            f"k ({lvl} interval)": f"{readable(f['k'])} ({readable(f['k_low'])} - "
+                                   f"{readable(f['k_high'])}){unit}",
+            f"threshold ({lvl} interval)": thr,
+            "threshold scatter s [m/s2]": readable(f["s_mps2"]),
+            "log-likelihood": f"{f['loglik']:.2f}", "AIC": f"{f['aic']:.2f}",
+            "AIC above the lowest": f"{cmp['delta_aic'].get(name, float('nan')):.2f}",
+            "misclassified shots": (f"{len(f['misclassified'])} of {f['n']}"
+                                    + (": " + ", ".join(map(str, f["misclassified"][:12]))
+                                       + (" ..." if len(f["misclassified"]) > 12 else "")
+                                       if f["misclassified"] else "")),
+        })
+    notes = "".join(f"<p class='warn'>{html.escape(name)}: {html.escape(f['message'])}</p>"
+                    for name, f in crit.items()
+                    if f["status"] != "too_few" and f["message"] != "maximum likelihood")
+    fig_html, f4 = "", None
+    nm = crit.get("newmark", {})
+    if nm.get("status") in ("fit", "separated") and len(a.fit_shots):
+        shots = a.fit_shots[a.fit_shots["run_id"].isin(list(a.ingest.pulses))]
+        tm = (a.plateau["mean_deg"] if a.theta_m_mode == "plateau" else
+              theta_m_at(shots["W"].to_numpy(), a.theta_m_tbl)[0])
+        feats = [a.ingest.pulses[r] for r in shots["run_id"]]
+        g = a.ingest.campaign.setup.gravity_mps2
+        slides = shot_slides(feats, nm["k"], shots["theta_deg"].to_numpy(), tm, g)
+        f4 = save_figure(criteria_figure(shots, slides, float(np.mean(tm)), crit["peak"]["k"],
+                                         nm["k"], nm["threshold"], g), out / "criteria")
+        fig_html = (f"<div class='fig'><figure style='flex:1 1 100%'><img src='data:image/png;"
+                    f"base64,{_png_b64(f4)}' alt='peak and sliding-block criteria'>"
+                    "<figcaption>Left: &alpha;<sub>peak</sub> against &theta; with the peak "
+                    "criterion's boundary at its maximum-likelihood k. Right: each shot's "
+                    "Newmark slide D at the newmark criterion's k (the block driven by k a(t) "
+                    "of its whole record, from the onset, on the impact's side), against "
+                    "&theta;, with the fitted D<sub>c</sub> (where D<sub>c</sub> lies below the "
+                    "axis, any slide collapses: the peak criterion's limit); shots that do not "
+                    "slide at all are drawn in the grey band at the bottom.</figcaption></figure></div>")
+    d0, d1 = cmp["durations_s"]
+    dur = (f"Pulse durations (full width at half the peak) {d0 * 1e3:.3g} - {d1 * 1e3:.3g} ms."
+           if np.isfinite(d0) else "")
+    html_ = f"""<h2>Which part of the pulse collapses the layer</h2>
+<p>Four criteria fitted to the same {crit['peak']['n']} shots as k from the shots, with one
+likelihood: P(collapse) = &Phi;((Y* &minus; a<sub>c</sub>) / s), Y* the critical level the shot
+can overcome. <b>peak</b> (the paper's): Y* = k &alpha;<sub>peak</sub>. <b>newmark</b>
+(Newmark 1965): the block of friction tan &theta;<sub>m</sub> slides while k a(t) &gt; a<sub>c</sub>
+and stops after; collapse when its slide D exceeds D<sub>c</sub>. <b>impulse</b>: the impulse of
+k a(t) above a<sub>c</sub> exceeds J<sub>c</sub>. <b>arias</b>: c &radic;I<sub>a</sub> &gt;
+a<sub>c</sub> (Arias intensity; c replaces k). AIC = 2 &times; parameters &minus; 2 log L; a
+difference below {AIC_INDISTINCT:g} does not tell two criteria apart. {dur}</p>
+<p class="{'ok' if cmp['distinguishable'] else 'warn'}"><b>{html.escape(cmp['verdict'])}.</b></p>
+{_table(pd.DataFrame(rows))}{notes}{fig_html}
+<p>Intervals: peak and arias as k from the shots (the likelihood integrated over s and
+&theta;<sub>m</sub>); newmark and impulse: the likelihood-ratio set of the profile likelihood,
+because k and the threshold trade off along a ridge (at yields far below the peak the slide
+depends on the impulse alone) over which no prior is neutral. A profile interval covers less
+often than its level on small campaigns (benchmarks/criteria_coverage.py measures it).
+Every number is in <code>criteria.json</code>.</p>"""
+    return html_, f4
+

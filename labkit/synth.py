@@ -11,7 +11,15 @@ Truth model
   then a plateau (the paper: 68.4 deg for W >= 0.0069, ~25 deg dry).
 - alpha_peak ~ Gamma with the given mean and standard deviation (paper: 8.2, 3.0 m/s2).
 - collapse when k alpha_peak > g (cos theta - sin theta / tan theta_m(W)) + eps,
-  eps ~ N(0, s^2): s is the shot-to-shot scatter of the threshold [m/s2].
+  eps ~ N(0, s^2): s is the shot-to-shot scatter of the threshold [m/s2] (``criterion =
+  'peak'``, the paper's); or (``criterion = 'newmark'``) when the sliding block driven by the
+  shot's noise-free record, k a(t) against the level a_c + eps with mu = tan theta_m(W),
+  slides farther than ``critical_displacement_m`` (:func:`labkit.model.newmark_displacement`).
+- pulse duration tau: one for every shot (``pulse_s``), or drawn log-uniformly in
+  ``pulse_s_range`` per shot. In the lab it is set by how long the projectile stays in
+  contact with the layer's top and by the layer's own response (Hertz: t_c ~
+  (m^2 / (R E*^2 v))^(1/5) for a sphere of mass m, radius R, speed v on a medium of effective
+  modulus E*; a soft granular bed lengthens it to ~0.1-1 ms, the paper's records).
 - waveform: white noise, optional drift and mains hum, then at the onset t0 an impulse
   -A sin(pi (t - t0) / tau) for tau, followed by a ringdown A r sin(2 pi f (t - t0 - tau))
   exp(-(t - t0 - tau) / t_d) with f = 1 / (2 r tau) (continuous slope), r < 1; so the true
@@ -21,6 +29,7 @@ Truth model
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
@@ -31,9 +40,13 @@ from obspy import Trace, UTCDateTime
 from . import __version__
 from .atomic import atomic_path, atomic_write_text
 from .constants import STANDARD_GRAVITY_MPS2
-from .model import collapse_margin
+from .model import collapse_margin, newmark_displacement
+
+#: What may decide a synthetic shot's outcome.
+CRITERIA = ("peak", "newmark")
 
 __all__ = ["SynthConfig", "theta_m_truth", "draw_theta_m", "draw_shots", "synth_waveform",
+           "clean_pulse",
            "write_campaign", "FORMATS"]
 
 #: Waveform formats written by the generator, in rotation.
@@ -65,6 +78,9 @@ class SynthConfig:
     onset_min_s: float = 5e-3
     onset_max_s: float = 10e-3
     pulse_s: float = 1e-3
+    pulse_s_range: tuple = ()  # (min, max) [s]: each shot's tau log-uniform in it
+    criterion: str = "peak"  # what decides the outcome: 'peak' or 'newmark'
+    critical_displacement_m: float = 0.0  # D_c of the 'newmark' criterion [m]
     ringdown_ratio: float = 0.5
     ringdown_decay_s: float = 4e-3
     noise_mps2: float = 6e-3
@@ -88,11 +104,22 @@ class SynthConfig:
             raise ValueError(f"formats: unknown {sorted(bad)}; expected some of {FORMATS}")
         if not 0 <= self.clip_fraction <= 1:
             raise ValueError("clip_fraction: expected in [0, 1]")
-        if self.onset_max_s + self.pulse_s >= self.duration_s:
+        if self.criterion not in CRITERIA:
+            raise ValueError(f"criterion: expected one of {CRITERIA}, got {self.criterion!r}")
+        if self.criterion == "newmark" and not self.critical_displacement_m > 0:
+            raise ValueError("critical_displacement_m: expected > 0 with criterion 'newmark'")
+        if self.pulse_s_range and not (len(self.pulse_s_range) == 2
+                                       and 0 < self.pulse_s_range[0] <= self.pulse_s_range[1]):
+            raise ValueError("pulse_s_range: expected (min, max) with 0 < min <= max [s]")
+        if self.onset_max_s + self.longest_pulse_s >= self.duration_s:
             raise ValueError("duration_s: the record must hold the onset and the pulse")
 
     def replace(self, **kw) -> SynthConfig:
         return replace(self, **kw)
+
+    @property
+    def longest_pulse_s(self) -> float:
+        return float(self.pulse_s_range[1]) if self.pulse_s_range else self.pulse_s
 
 
 def theta_m_truth(W, cfg: SynthConfig = SynthConfig()):
@@ -126,6 +153,7 @@ def draw_shots(cfg: SynthConfig, rng: np.random.Generator) -> pd.DataFrame:
     """
     rows = []
     i = 0
+    fs = cfg.sampling_rate_hz
     for W in cfg.W_grid:
         tm = float(theta_m_truth(W, cfg))
         thetas = {round(t, 1) for t in cfg.theta_grid_deg if t < tm - 0.2}
@@ -135,20 +163,56 @@ def draw_shots(cfg: SynthConfig, rng: np.random.Generator) -> pd.DataFrame:
             alpha = _gamma_draw(rng, cfg.alpha_mean_mps2, cfg.alpha_sd_mps2, n)
             eps = rng.normal(0.0, cfg.threshold_scatter_mps2, n) \
                 if cfg.threshold_scatter_mps2 > 0 else np.zeros(n)
+            if cfg.pulse_s_range:
+                tau = np.exp(rng.uniform(*np.log(cfg.pulse_s_range), n))
+            else:
+                tau = np.full(n, cfg.pulse_s)
             margin = float(collapse_margin(theta, tm, cfg.gravity_mps2))
-            for a, e in zip(alpha, eps, strict=True):
+            for a, e, ta in zip(alpha, eps, tau, strict=True):
                 i += 1
-                rows.append({"run_id": f"S{i:04d}", "W": W, "theta_deg": theta,
-                             "theta_m_true_deg": tm, "alpha_peak_true_mps2": float(a),
-                             "outcome": "collapse" if cfg.k * a > margin + e else "crater"})
+                row = {"run_id": f"S{i:04d}", "W": W, "theta_deg": theta,
+                       "theta_m_true_deg": tm, "alpha_peak_true_mps2": float(a),
+                       "pulse_s": float(ta)}
+                if cfg.criterion == "newmark":
+                    pulse = clean_pulse(float(a), float(ta), cfg)
+                    d = newmark_displacement(cfg.k * pulse, 1.0 / fs, margin + e,
+                                             math.tan(math.radians(tm)))[0]
+                    row["newmark_true_m"] = d
+                    collapsed = d > cfg.critical_displacement_m
+                else:
+                    collapsed = cfg.k * a > margin + e
+                row["outcome"] = "collapse" if collapsed else "crater"
+                rows.append(row)
     return pd.DataFrame(rows)
 
 
+def _pulse_shape(s, A, tau, cfg):
+    """The impact's pulse and ringdown at times s [s] after the onset (0 before it) [m/s2]."""
+    r = cfg.ringdown_ratio
+    x = np.zeros_like(s)
+    pulse = (s >= 0) & (s < tau)
+    x[pulse] = -A * np.sin(np.pi * s[pulse] / tau)
+    after = s >= tau
+    f = 1.0 / (2.0 * r * tau)
+    sa = s[after] - tau
+    x[after] = A * r * np.sin(2 * np.pi * f * sa) * np.exp(-sa / cfg.ringdown_decay_s)
+    return x
+
+
+def clean_pulse(alpha_peak_mps2: float, pulse_s: float, cfg: SynthConfig) -> np.ndarray:
+    """The noise-free record from the onset to the record's end, the impact's side (down)
+    positive [m/s2], sampled at the campaign's rate: what the criteria read of a shot."""
+    n = int(round((cfg.duration_s - cfg.onset_min_s) * cfg.sampling_rate_hz))
+    s = np.arange(n) / cfg.sampling_rate_hz
+    return -_pulse_shape(s, alpha_peak_mps2, pulse_s, cfg)
+
+
 def synth_waveform(alpha_peak_mps2: float, onset_s: float, cfg: SynthConfig,
-                   rng: np.random.Generator, clip: bool = False):
+                   rng: np.random.Generator, clip: bool = False, pulse_s: float | None = None):
     """One shot's record: (t [s] from the start of the record, acceleration [m/s2]).
 
-    The impulse is negative (downwards), of magnitude ``alpha_peak_mps2`` at onset + tau/2.
+    The impulse is negative (downwards), of magnitude ``alpha_peak_mps2`` at onset + tau/2,
+    tau = ``pulse_s`` (default the campaign's).
     """
     fs = cfg.sampling_rate_hz
     n = int(round(cfg.duration_s * fs))
@@ -157,14 +221,9 @@ def synth_waveform(alpha_peak_mps2: float, onset_s: float, cfg: SynthConfig,
     x += cfg.drift_mps3 * t
     if cfg.hum_mps2:
         x += cfg.hum_mps2 * np.sin(2 * np.pi * cfg.hum_hz * t + rng.uniform(0, 2 * np.pi))
-    A, tau, r = alpha_peak_mps2, cfg.pulse_s, cfg.ringdown_ratio
-    s = t - onset_s
-    pulse = (s >= 0) & (s < tau)
-    x[pulse] += -A * np.sin(np.pi * s[pulse] / tau)
-    after = s >= tau
-    f = 1.0 / (2.0 * r * tau)
-    sa = s[after] - tau
-    x[after] += A * r * np.sin(2 * np.pi * f * sa) * np.exp(-sa / cfg.ringdown_decay_s)
+    A = alpha_peak_mps2
+    tau = cfg.pulse_s if pulse_s is None else pulse_s
+    x += _pulse_shape(t - onset_s, A, tau, cfg)
     if clip:
         lvl = cfg.clip_ratio * A
         x = np.clip(x, -lvl, lvl)
@@ -271,7 +330,8 @@ def write_campaign(out_dir, seed: int = 0, cfg: SynthConfig = SynthConfig(),
     files, t_on_file = [], []
     for i in tqdm(range(n), desc="synth", unit="shot", disable=not progress, leave=False):
         row = shots.iloc[i]
-        t, x = synth_waveform(row.alpha_peak_true_mps2, onsets[i], cfg, wave_rng, clipped[i])
+        t, x = synth_waveform(row.alpha_peak_true_mps2, onsets[i], cfg, wave_rng, clipped[i],
+                              pulse_s=row.pulse_s)
         fmt = fmt_of[i]
         rid = row.run_id
         if fmt == "canonical":
@@ -298,13 +358,14 @@ def write_campaign(out_dir, seed: int = 0, cfg: SynthConfig = SynthConfig(),
     atomic_write_text(out / "theta_m.csv", theta_m.to_csv(index=False, float_format="%.6g"))
     atomic_write_text(out / "campaign.toml", _campaign_toml(cfg, name or out.name))
     truth_shots = shots.assign(onset_true_s=np.asarray(t_on_file),
-                               t_peak_true_s=np.asarray(t_on_file) + cfg.pulse_s / 2,
+                               t_peak_true_s=np.asarray(t_on_file) + shots.pulse_s.to_numpy() / 2,
                                format=fmt_of, clipped=clipped, waveform=files)
     truth = {
         "generator": f"labkit {__version__} labkit.synth.write_campaign", "seed": seed,
         "config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(cfg).items()},
         "k": cfg.k, "theta_m_plateau_deg": cfg.theta_m_plateau_deg,
         "threshold_scatter_mps2": cfg.threshold_scatter_mps2,
+        "criterion": cfg.criterion, "critical_displacement_m": cfg.critical_displacement_m,
         "theta_m_true": {f"{W:g}": float(theta_m_truth(W, cfg)) for W in cfg.W_grid},
         "shots": json.loads(truth_shots.to_json(orient="records")),
     }

@@ -35,3 +35,67 @@ def plateau_campaign(rng: np.random.Generator, k: float = 0.034, s: float = 0.03
     t, tm = np.radians(theta), math.radians(theta_m)
     collapse = G * np.sin(t) > math.tan(tm) * (G * np.cos(t) - k * alpha - eps)
     return alpha, theta, collapse, tm_mean, tm_sem
+
+
+def half_sine_newmark(A: float, y: float, T: float) -> float:
+    """Newmark's rigid block under a half-sine pulse A sin(pi t / T), 0 <= t <= T, yield y
+    (accelerations of the block [m/s2]; pulse length T [s]), in closed form: the block
+    starts at t1 = (T / pi) asin(y / A), moves with
+    v(t) = (A T / pi) (cos(pi t1 / T) - cos(pi t / T)) - y (t - t1)
+    while in the pulse, and decelerates at y after it. Where v returns to zero inside the
+    pulse (brentq on the closed-form v) the slide ends there. Returns D [m]."""
+    from scipy.optimize import brentq
+
+    if not A > y:
+        return 0.0
+    w = math.pi / T
+    t1 = math.asin(y / A) / w
+
+    def v(t):
+        return (A / w) * (math.cos(w * t1) - math.cos(w * t)) - y * (t - t1)
+
+    def x(t):  # displacement since t1, integral of v
+        return ((A / w) * (math.cos(w * t1) * (t - t1) - (math.sin(w * t) - math.sin(w * t1))
+                           / w) - 0.5 * y * (t - t1) ** 2)
+
+    # v rises while A sin > y (to t2 = T - t1), then falls; it may reach 0 before T
+    t2 = T - t1
+    if v(T) <= 0.0:
+        return x(brentq(v, t2, T, xtol=1e-15 * T, rtol=1e-14))
+    return x(T) + v(T) ** 2 / (2.0 * y)
+
+
+def criterion_campaign(rng: np.random.Generator, criterion: str = "peak", k: float = 0.034,
+                       s: float = 0.02, d_c: float = 1e-8, theta_m: float = 68.4,
+                       n_shots: int = 60, durations: tuple = (0.25e-3, 1e-3),
+                       n_theta_m: int = 15, theta_m_sd: float = 0.8,
+                       below_deg: tuple = (0.2, 4.0), alpha_mean: float = 8.2,
+                       alpha_sd: float = 3.0):
+    """Plateau shots with half-sine pulses of durations log-uniform in ``durations`` [s],
+    the outcome decided by ``criterion``: 'peak' (the paper's Eq. collapse_condition with
+    the threshold scattered by s [m/s2]) or 'newmark' (:func:`half_sine_newmark` with
+    A = tan(theta_m) k alpha, y = tan(theta_m) (a_c + eps), collapse when D > d_c [m]).
+
+    Returns (alpha [m/s2], tau [s], theta [deg], collapse (bool), theta_m mean [deg], its
+    s.e. [deg]).
+    """
+    meas = theta_m + theta_m_sd * rng.standard_normal(n_theta_m)
+    tm_mean = float(meas.mean())
+    tm_sem = float(meas.std(ddof=1) / math.sqrt(n_theta_m))
+    theta = theta_m - rng.uniform(below_deg[0], below_deg[1], n_shots)
+    shape = (alpha_mean / alpha_sd) ** 2
+    alpha = rng.gamma(shape, alpha_mean / shape, n_shots)
+    tau = np.exp(rng.uniform(math.log(durations[0]), math.log(durations[1]), n_shots))
+    eps = s * rng.standard_normal(n_shots)
+    t, tm = np.radians(theta), math.radians(theta_m)
+    a_c = G * np.cos(t) - G * np.sin(t) / math.tan(tm)  # the paper's critical acceleration
+    if criterion == "peak":
+        collapse = k * alpha > a_c + eps
+    elif criterion == "newmark":
+        mu = math.tan(tm)
+        d = np.array([half_sine_newmark(mu * k * a, mu * (c + e), T) if c + e > 0 else math.inf
+                      for a, c, e, T in zip(alpha, a_c, eps, tau, strict=True)])
+        collapse = d > d_c
+    else:
+        raise ValueError(criterion)
+    return alpha, tau, theta, collapse, tm_mean, tm_sem

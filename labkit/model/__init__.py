@@ -1,6 +1,7 @@
 """The collapse model: theta_m(W), the block model, k from the attenuation law, k from shots, each
 question in its own module (issue 24): :mod:`.block`, :mod:`.theta_m`, :mod:`.k_law`,
-:mod:`.k_shots`. Every public name is importable from ``labkit.model`` as before.
+:mod:`.k_shots`, and which part of the pulse collapses the layer: :mod:`.criteria`.
+Every public name is importable from ``labkit.model`` as before.
 
 Equations cite the paper (Takizawa et al., Sec. 4):
 
@@ -13,6 +14,19 @@ Equations cite the paper (Takizawa et al., Sec. 4):
 """
 
 from .block import collapse_boundary, collapse_margin, predicts_collapse
+from .criteria import (
+    AIC_INDISTINCT,
+    CRITERIA,
+    CriterionFit,
+    PulseFeatures,
+    arias_intensity,
+    compare_criteria,
+    fit_criterion,
+    impulse_above,
+    newmark_displacement,
+    pulse_features,
+    shot_slides,
+)
 from .k_law import (
     ONE_SIGMA,
     Base,
@@ -37,4 +51,7 @@ __all__ = [
     "Base", "gaussian_base_mean", "k_from_beta", "KEstimate", "k_from_attenuation",
     "ShotFit", "fit_k_from_shots", "shot_likelihood_k", "plateau_consistency",
     "ONE_SIGMA", "PLATEAU_P_WARN", "SHOT_GRID",
+    "CRITERIA", "CriterionFit", "PulseFeatures", "arias_intensity", "compare_criteria",
+    "fit_criterion", "impulse_above", "newmark_displacement", "pulse_features",
+    "shot_slides", "AIC_INDISTINCT",
 ]

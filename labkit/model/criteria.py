@@ -1,0 +1,628 @@
+"""Which part of the pulse collapses the layer: the paper's peak criterion beside Newmark's
+sliding block, the impulse above the critical level and Arias intensity, each fitted to the
+labelled shots with one likelihood and compared by AIC (issue 24).
+
+The criteria
+------------
+A shot's record a(t) [m/s2] is its baseline-removed acceleration on the impact's side (the
+declared polarity's, or the peak's), from the detected onset to the end of the search
+window; the layer feels k a(t) (paper, Eq. definition_of_k), its base holds up to
+a_c = g (cos theta - sin theta / tan theta_m) (paper, Eq. collapse_condition;
+:func:`~labkit.model.block.collapse_margin`).
+
+- **peak** (the paper's, pseudo-static): collapse when k alpha_peak > a_c.
+- **newmark** (Newmark 1965, Geotechnique 15, 139, rigid block on an incline): while
+  k a(t) > a_c the base no longer holds the block, which accelerates downslope at
+  mu (k a(t) - a_c), mu = tan theta_m (the paper's block equation written in time); once the
+  pulse falls below a_c it decelerates at mu (a_c - k a(t)) until it stops. The displacement
+  D [m] builds up over the pulse; collapse when D > D_c. With A = mu k a and a_y = mu a_c
+  this is Newmark's block: a rectangular pulse of height A and length t0 slides
+  D = A t0^2 (A - a_y) / (2 a_y) (his Eq. for a single pulse; tested).
+- **impulse**: collapse when the impulse above the critical level, J = int (k a - a_c)_+ dt
+  [m/s], exceeds J_c.
+- **arias**: Arias intensity I_a = pi / (2 g) int a^2 dt [m/s] (Arias 1970, in Seismic
+  Design for Nuclear Power Plants, MIT Press, 438): collapse when c sqrt(I_a) > a_c, c
+  [m^0.5 s^-1.5] fitted in place of k (I_a carries no threshold, so it has no k of its own).
+
+One likelihood
+--------------
+Every criterion is written as the critical level the shot can overcome, Y* [m/s2]: the
+a_c at which its measure just reaches its threshold (peak: Y* = k alpha_peak; newmark: the
+yield level at which D = D_c; impulse: J = J_c; arias: c sqrt(I_a)). The threshold scatters
+from shot to shot as in :func:`~labkit.model.k_shots.fit_k_from_shots`:
+P(collapse) = Phi((Y* - a_c) / s), s [m/s2]. So the scatter has one meaning in every
+criterion, the likelihoods are comparable, and the peak criterion is newmark's (and
+impulse's) limit D_c -> 0: the models nest.
+
+- Maximum likelihood (theta_m at its nominal value in every criterion alike): k, the
+  threshold D_c or J_c, s; log L; AIC = 2 n_par - 2 log L; the misclassified shots.
+- Intervals: the likelihood integrated over s (uniform on (0, s_max]), the threshold
+  (log-uniform over six decades below the largest the shots can reach) and theta_m (normal
+  with its standard error), as :func:`~labkit.model.k_shots.shot_likelihood_k` does for the
+  peak criterion; k uniform on (0, k_top].
+
+Units in brackets; SI throughout.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+from numba import njit
+from scipy import optimize, special, stats
+
+from ..constants import STANDARD_GRAVITY_MPS2
+from .block import collapse_margin
+from .k_law import ONE_SIGMA
+
+__all__ = ["CRITERIA", "PulseFeatures", "CriterionFit", "newmark_displacement",
+           "impulse_above", "arias_intensity", "pulse_features", "fit_criterion", "shot_slides",
+           "compare_criteria", "LEVEL_FRACTIONS", "AIC_INDISTINCT"]
+
+#: The criteria, in the order they are shown.
+CRITERIA = ("peak", "newmark", "impulse", "arias")
+
+#: Yield levels at which each shot's displacement and impulse are tabulated, as fractions
+#: of its alpha_peak: geometric from 1e-3 to 1 (96 points, 7.5 % apart; the inversion
+#: interpolates log D against log level between them).
+LEVEL_FRACTIONS = np.geomspace(1e-3, 1.0, 96)
+
+#: AIC differences below this cannot tell two criteria apart (Burnham & Anderson 2002,
+#: Model Selection and Multimodel Inference, Sec. 2.6: Delta_i <= 2, "substantial support").
+AIC_INDISTINCT = 2.0
+
+#: Number of free parameters of each criterion (k or c, the threshold where it has one, s).
+N_PARAMS = {"peak": 2, "newmark": 3, "impulse": 3, "arias": 2}
+
+#: Grid of the likelihood: points in k, in the threshold, in s, in theta_m.
+CRITERIA_GRID = (96, 32, 20, 7)
+
+#: The threshold (D_c, J_c) is searched over nine decades below the largest any shot reaches
+#: at the top of k's range: at the bottom the criterion is the peak's (D_c -> 0).
+THRESHOLD_DECADES_FACTOR = 1e-9
+
+
+# ----------------------------------------------------------------------------- the kernels
+@njit(cache=True)
+def _newmark(a, dt, y, mu):
+    """Rigid-block displacement [m] and peak velocity [m/s] of the record a [m/s2] sampled at
+    dt [s] (each sample held over its interval), yield level y [m/s2], friction mu [-]:
+    dv/dt = mu (a - y) while v > 0 or a > y, v >= 0; integrated exactly over each interval."""
+    v = 0.0
+    d = 0.0
+    vmax = 0.0
+    for i in range(a.shape[0]):
+        acc = mu * (a[i] - y)
+        if v > 0.0 or acc > 0.0:
+            v_end = v + acc * dt
+            if v_end > 0.0:
+                d += (v + v_end) * 0.5 * dt
+                v = v_end
+            else:  # stops inside the interval: after v / |acc|, having moved v^2 / (2 |acc|)
+                d += v * v / (-2.0 * acc)
+                v = 0.0
+            if v > vmax:
+                vmax = v
+    return d, vmax
+
+
+@njit(cache=True)
+def _newmark_table(a, dt, levels):
+    """_newmark's displacement at each yield level (mu = 1)."""
+    out = np.empty(levels.shape[0])
+    for j in range(levels.shape[0]):
+        out[j] = _newmark(a, dt, levels[j], 1.0)[0]
+    return out
+
+
+@njit(cache=True)
+def _invert(table, frac, target):
+    """The level fraction at which the decreasing table (one per row) equals target (one per
+    row): log-log interpolation between tabulated points, linear in the table between the
+    last positive point and the next (0); beyond the first point, the first point scaled by
+    table[0] / target (the measure falls as 1 / level there). target <= 0: 1 (the peak)."""
+    n, m = table.shape
+    out = np.empty(n)
+    for i in range(n):
+        t = target[i]
+        row = table[i]
+        if t <= 0.0:
+            out[i] = frac[m - 1]
+            continue
+        if t >= row[0]:
+            out[i] = frac[0] * row[0] / t if row[0] > 0.0 else 0.0
+            continue
+        lo = 0
+        hi = m - 1
+        while hi - lo > 1:  # row[lo] > t >= row[hi]
+            mid = (lo + hi) // 2
+            if row[mid] > t:
+                lo = mid
+            else:
+                hi = mid
+        a = row[lo]
+        b = row[hi]
+        if b > 0.0:
+            w = math.log(a / t) / math.log(a / b)
+            out[i] = math.exp(math.log(frac[lo]) + w * (math.log(frac[hi]) - math.log(frac[lo])))
+        else:
+            w = (a - t) / a
+            out[i] = frac[lo] + w * (frac[hi] - frac[lo])
+    return out
+
+
+# ------------------------------------------------------------------------- public measures
+def _record(a, dt):
+    a = np.ascontiguousarray(a, dtype=np.float64)
+    if a.ndim != 1 or a.size == 0:
+        raise ValueError(f"a_mps2: expected a non-empty 1-D record, got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError("a_mps2: the record holds non-finite samples")
+    if not (dt > 0 and math.isfinite(dt)):
+        raise ValueError(f"dt_s: expected > 0, got {dt!r}")
+    return a, float(dt)
+
+
+def newmark_displacement(a_mps2, dt_s: float, yield_mps2: float, mu: float = 1.0):
+    """Newmark's rigid sliding block driven by a record (Newmark 1965, Geotechnique 15, 139).
+
+    dv/dt = mu (a(t) - a_y) while the block moves (v > 0) or a(t) > a_y; v never negative
+    (the block does not slide upslope). Each sample is held over its interval [t_i, t_i + dt)
+    and the motion integrated exactly there, so a rectangular pulse gives Newmark's closed
+    form D = A t0^2 (A - a_y) / (2 a_y) to rounding.
+
+    Parameters
+    ----------
+    a_mps2 : array_like
+        Driving acceleration [m/s2] (for the paper's block: k a(t), the impact's side
+        positive).
+    dt_s : float
+        Sampling interval [s].
+    yield_mps2 : float
+        Critical (yield) acceleration a_c [m/s2].
+    mu : float
+        Friction coefficient tan theta_m [-] multiplying the excess (1: Newmark's form, where
+        a and a_y are already the block's accelerations).
+
+    Returns
+    -------
+    (float, float)
+        Displacement D [m] and the largest velocity reached [m/s].
+    """
+    a, dt = _record(a_mps2, dt_s)
+    if not math.isfinite(yield_mps2) or not (mu > 0 and math.isfinite(mu)):
+        raise ValueError(f"yield_mps2 finite and mu > 0 expected, got {yield_mps2!r}, {mu!r}")
+    d, v = _newmark(a, dt, float(yield_mps2), float(mu))
+    return float(d), float(v)
+
+
+def impulse_above(a_mps2, dt_s: float, level_mps2: float) -> float:
+    """int (a(t) - level)_+ dt [m/s]: the impulse above the critical level (samples held over
+    their intervals, as in :func:`newmark_displacement`)."""
+    a, dt = _record(a_mps2, dt_s)
+    return float(np.sum(np.clip(a - level_mps2, 0.0, None)) * dt)
+
+
+def arias_intensity(a_mps2, dt_s: float, g: float = STANDARD_GRAVITY_MPS2) -> float:
+    """Arias intensity I_a = pi / (2 g) int a(t)^2 dt [m/s] (Arias 1970)."""
+    a, dt = _record(a_mps2, dt_s)
+    return float(math.pi / (2.0 * g) * np.sum(a * a) * dt)
+
+
+@dataclass
+class PulseFeatures:
+    """What the criteria need of one shot's record (the impact's side positive).
+
+    ``newmark_m`` and ``impulse_mps``: the displacement (mu = 1) [m] and the impulse above
+    the level [m/s] at the levels ``LEVEL_FRACTIONS`` x ``peak_mps2``.
+    """
+
+    peak_mps2: float
+    arias_mps: float
+    duration_s: float  # full width of the main lobe at half its peak [s]
+    newmark_m: np.ndarray = field(repr=False)
+    impulse_mps: np.ndarray = field(repr=False)
+
+
+def pulse_features(a_mps2, fs_hz: float, g: float = STANDARD_GRAVITY_MPS2) -> PulseFeatures:
+    """Tabulate one shot's record for every criterion.
+
+    Parameters
+    ----------
+    a_mps2 : array_like
+        Baseline-removed acceleration from the onset on, the impact's side positive [m/s2].
+    fs_hz : float
+        Sampling rate [Hz].
+    g : float
+        Gravitational acceleration [m/s2] (Arias intensity).
+    """
+    dt = 1.0 / float(fs_hz)
+    a, dt = _record(a_mps2, dt)
+    i_pk = int(np.argmax(a))
+    peak = float(max(a[i_pk], 0.0))
+    levels = LEVEL_FRACTIONS * peak
+    if peak > 0:
+        above = a >= 0.5 * peak
+        lo = i_pk
+        while lo > 0 and above[lo - 1]:
+            lo -= 1
+        hi = i_pk
+        while hi + 1 < a.size and above[hi + 1]:
+            hi += 1
+        width = (hi - lo + 1) * dt
+        nm = _newmark_table(a, dt, levels)
+        imp = np.array([np.sum(np.clip(a - u, 0.0, None)) * dt for u in levels])
+    else:
+        width = 0.0
+        nm = np.zeros_like(levels)
+        imp = np.zeros_like(levels)
+    return PulseFeatures(peak, arias_intensity(a, dt, g), width, nm, imp)
+
+
+def shot_slides(features, k: float, theta_deg, theta_m_deg,
+                g: float = STANDARD_GRAVITY_MPS2) -> np.ndarray:
+    """Each shot's Newmark slide D [m] at k [-]: the block of friction mu = tan theta_m
+    driven by k a(t) against a_c = g (cos theta - sin theta / tan theta_m), read from the
+    shot's table (log-log between tabulated levels; 0 where k alpha_peak <= a_c)."""
+    th = np.asarray(theta_deg, float)
+    tm = np.broadcast_to(np.asarray(theta_m_deg, float), th.shape)
+    a_c = collapse_margin(th, tm, g)
+    mu = np.tan(np.deg2rad(tm))
+    out = np.zeros(len(th))
+    lf = np.log(LEVEL_FRACTIONS)
+    for i, f in enumerate(features):
+        if not (f.peak_mps2 > 0 and a_c[i] < k * f.peak_mps2):
+            continue
+        frac = max(a_c[i], 0.0) / (k * f.peak_mps2)
+        row = np.asarray(f.newmark_m, float)
+        if frac <= LEVEL_FRACTIONS[0]:
+            d1 = row[0] * LEVEL_FRACTIONS[0] / max(frac, 1e-300)
+        else:
+            j = int(np.searchsorted(LEVEL_FRACTIONS, frac)) - 1
+            a, b = row[j], row[j + 1]
+            w = (math.log(frac) - lf[j]) / (lf[j + 1] - lf[j])
+            d1 = math.exp((1 - w) * math.log(a) + w * math.log(b)) if b > 0 else a * (1 - w)
+        out[i] = mu[i] * k * d1
+    return out
+
+
+# ------------------------------------------------------------------------------ likelihood
+def _stack(features):
+    peak = np.array([f.peak_mps2 for f in features], float)
+    arias = np.array([f.arias_mps for f in features], float)
+    nm = np.array([f.newmark_m for f in features], float).reshape(len(features), -1)
+    imp = np.array([f.impulse_mps for f in features], float).reshape(len(features), -1)
+    return peak, arias, nm, imp
+
+
+def _demand(name, k, p, peak, arias, nm, imp, mu):
+    """Y* [m/s2] of every shot for criterion ``name`` at k (or c) and threshold p."""
+    if name == "peak":
+        return k * peak
+    if name == "arias":
+        return k * np.sqrt(arias)
+    if name == "newmark":  # mu k D1(Y/k) = D_c
+        f = _invert(nm, LEVEL_FRACTIONS, p / (mu * k))
+    else:  # k J1(Y/k) = J_c
+        f = _invert(imp, LEVEL_FRACTIONS, np.full(peak.shape, p / k))
+    return k * f * peak
+
+
+@dataclass
+class CriterionFit:
+    """One criterion fitted to the labelled shots (see the module docstring).
+
+    ``k`` is the maximum-likelihood value ([-]; for 'arias' the coefficient c
+    [m^0.5 s^-1.5]), ``k_low``..``k_high`` the central ``level`` interval of the integrated
+    likelihood; ``threshold`` D_c [m] or J_c [m/s] (NaN for peak and arias) with its
+    interval. ``status`` 'fit', 'separated' (the maximum sits at s -> 0: the values are
+    where the search stopped and only the interval means anything) or 'too_few'.
+    """
+
+    name: str
+    status: str
+    n: int
+    n_params: int
+    k: float = float("nan")
+    k_low: float = float("nan")
+    k_high: float = float("nan")
+    k_unit: str = "-"
+    threshold: float = float("nan")
+    threshold_low: float = float("nan")
+    threshold_high: float = float("nan")
+    threshold_unit: str = ""
+    s_mps2: float = float("nan")
+    loglik: float = float("nan")
+    aic: float = float("nan")
+    misclassified: list = field(default_factory=list)
+    level: float = ONE_SIGMA
+    interval_method: str = ""
+    theta_m_deg: float = float("nan")  # at the maximum (fitted where it is a nuisance)
+    message: str = ""
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+_UNITS = {"peak": ("-", ""), "newmark": ("-", "m"), "impulse": ("-", "m/s"),
+          "arias": ("m^0.5 s^-1.5", "")}
+
+
+def _quantiles(x, w, ps):
+    c = np.cumsum(w)
+    c = np.concatenate([[0.0], c / c[-1]])
+    lx = np.log(x)
+    d = lx[1] - lx[0] if len(x) > 1 else 1.0
+    edges = np.concatenate([[lx[0] - d / 2], (lx[1:] + lx[:-1]) / 2, [lx[-1] + d / 2]])
+    return [float(np.exp(np.interp(p, c, edges))) for p in ps]
+
+
+def fit_criterion(name: str, features, theta_deg, collapse, theta_m_deg,
+                  g: float = STANDARD_GRAVITY_MPS2, theta_m_err_deg: float | None = None,
+                  run_ids=None, level: float = ONE_SIGMA,
+                  grid: tuple = CRITERIA_GRID) -> CriterionFit:
+    """Fit one criterion to labelled shots: maximum likelihood and the integrated interval.
+
+    Parameters
+    ----------
+    name : {'peak', 'newmark', 'impulse', 'arias'}
+        The criterion.
+    features : sequence of PulseFeatures
+        One per shot (:func:`pulse_features`).
+    theta_deg : array_like
+        Inclination of each shot [deg].
+    collapse : array_like of bool
+        True for a collapse.
+    theta_m_deg : float or array_like
+        Maximum stable angle [deg], one or one per shot.
+    g : float
+        Gravitational acceleration [m/s2].
+    theta_m_err_deg : float, optional
+        Standard error of a scalar theta_m [deg], integrated over in the interval.
+    run_ids : sequence of str, optional
+        Names of the shots for ``misclassified``.
+    level : float
+        Probability of the intervals.
+    grid : tuple
+        Points in k, threshold, s, theta_m of the integrated likelihood.
+    """
+    if name not in CRITERIA:
+        raise ValueError(f"criterion: expected one of {CRITERIA}, got {name!r}")
+    features = list(features)
+    th = np.asarray(theta_deg, float)
+    y = np.asarray(collapse, bool)
+    n = len(features)
+    if not (len(th) == len(y) == n):
+        raise ValueError(f"features, theta_deg, collapse: expected equal lengths, got {n}, "
+                         f"{len(th)}, {len(y)}")
+    ids = list(run_ids) if run_ids is not None else [str(i) for i in range(n)]
+    npar = N_PARAMS[name]
+    ku, tu = _UNITS[name]
+    out = CriterionFit(name, "too_few", n, npar, k_unit=ku, threshold_unit=tu, level=level)
+    if n < 3:
+        out.message = f"{n} shots: at least 3 are needed"
+        return out
+    peak, arias, nm, imp = _stack(features)
+    tm = np.broadcast_to(np.asarray(theta_m_deg, float), th.shape).astype(float)
+    per_shot = np.ndim(theta_m_deg) > 0
+    use_err = (not per_shot and theta_m_err_deg is not None and np.isfinite(theta_m_err_deg)
+               and theta_m_err_deg > 0)
+    m0 = collapse_margin(th, tm, g)
+    mu0 = np.tan(np.deg2rad(tm))
+    sign = np.where(y, 1.0, -1.0)
+    has_p = npar == 3
+    meas = np.sqrt(arias) if name == "arias" else peak
+    pos = (m0 > 0) & (meas > 0)
+    flip = m0[pos] / meas[pos]
+    k_top = 4.0 * float(flip.max()) if flip.size else 1.0
+    if name in ("newmark", "impulse"):
+        k_top = max(k_top, 1.0)
+    s_max = max(float(np.max(np.abs(m0))), 1e-6)
+    if has_p:  # the largest threshold any shot reaches at k_top, at the lowest level
+        tab = nm if name == "newmark" else imp
+        scale = (mu0 if name == "newmark" else 1.0) * k_top
+        p_top = float(np.max(scale * tab[:, 0]))
+        if not p_top > 0:
+            out.message = "no shot has a pulse above its critical level"
+            return out
+        p_lo = p_top * THRESHOLD_DECADES_FACTOR
+    else:
+        p_top = p_lo = 1.0
+
+    nk, np_, ns, nt = grid
+    if not has_p:
+        np_ = 1
+    if use_err:
+        offs = np.linspace(-3.5, 3.5, nt) * theta_m_err_deg
+        w_t = np.exp(-0.5 * (offs / theta_m_err_deg) ** 2)
+    else:
+        offs, w_t = np.zeros(1), np.ones(1)
+    margins = [collapse_margin(th, tm + o, g) for o in offs]
+    mus = [np.tan(np.deg2rad(tm + o)) for o in offs]
+
+    def grid_mass(lk_lo, lk_hi, nk, np_, ns):
+        lk = np.linspace(lk_lo, lk_hi, nk)
+        lp = np.linspace(math.log(p_lo), math.log(p_top), np_) if has_p else np.zeros(1)
+        ls = np.linspace(math.log(s_max * 1e-4), math.log(s_max), ns)
+        kk, pp, sg = np.exp(lk), np.exp(lp), np.exp(ls)
+        logl = np.empty((nk, len(pp), ns, len(offs)))
+        for it, (m, mu) in enumerate(zip(margins, mus, strict=True)):
+            for ik, kv in enumerate(kk):
+                for ip, pv in enumerate(pp):
+                    d = _demand(name, kv, pv, peak, arias, nm, imp, mu) - m
+                    z = sign[None, :] * d[None, :] / sg[:, None]
+                    logl[ik, ip, :, it] = special.log_ndtr(z).sum(-1)
+        top = float(logl.max())
+        # log grids weighted to uniform priors in k and s, log-uniform in the threshold
+        joint = (np.exp(logl - top) * w_t[None, None, None, :]
+                 * kk[:, None, None, None] * sg[None, None, :, None])
+        return kk, pp, sg, logl, joint
+
+    p_lo_q, p_hi_q = 0.5 - level / 2, 0.5 + level / 2
+    profiled = False
+    if not has_p:
+        # as k from the shots: a coarse pass over three decades finds the mass, a fine one
+        # integrates it; k uniform on (0, k_top]
+        kk, pp, sg, logl, joint = grid_mass(math.log(k_top * 1e-3), math.log(k_top), 40, 1,
+                                            12)
+        wk = joint.sum(axis=(1, 2, 3))
+        c = np.cumsum(wk) / wk.sum()
+        i0 = max(int(np.searchsorted(c, 1e-6)) - 1, 0)
+        i1 = min(int(np.searchsorted(c, 1 - 1e-6)) + 1, len(kk) - 1)
+        kk, pp, sg, logl, joint = grid_mass(math.log(kk[i0]), math.log(kk[i1]), nk, 1, ns)
+        wk = joint.sum(axis=(1, 2, 3))
+        out.k_low, out.k_high = _quantiles(kk, wk, (p_lo_q, p_hi_q))
+        out.interval_method = ("likelihood integrated over s and theta_m, k uniform on "
+                               f"(0, {k_top:.3g}]")
+    else:
+        # k and the threshold trade off (at yields far below the peak the block's slide
+        # depends on the impulse alone, D ~ mu k^2 I^2 / (2 a_c)): no prior on the threshold
+        # is neutral along that ridge, and integrating over one moved the interval off the
+        # truth (measured: benchmarks/criteria_coverage.py), so k's interval is the
+        # likelihood-ratio set of the profile likelihood (s, the threshold and theta_m, with
+        # its Gaussian term, maximised; Wilks: -2 log ratio <= chi2_1 at the level), a bound
+        # where it reaches the grid's end
+        kk, pp, sg, logl, _ = grid_mass(math.log(k_top * 1e-3), math.log(k_top), nk, np_, ns)
+        top = float(logl.max())
+        lik = np.exp((logl + np.log(w_t)[None, None, None, :]).max(axis=(2, 3)) - top)
+        cut = math.exp(-0.5 * stats.chi2.ppf(level, 1))
+
+        def lr_set(x, prof):
+            inside = np.flatnonzero(prof >= prof.max() * cut)
+            lo = 0.0 if inside[0] == 0 else float(x[inside[0]])
+            hi = math.inf if inside[-1] == len(x) - 1 else float(x[inside[-1]])
+            return lo, hi
+
+        out.k_low, out.k_high = lr_set(kk, lik.max(axis=1))
+        out.threshold_low, out.threshold_high = lr_set(pp, lik.max(axis=0))
+        profiled = True
+        out.interval_method = ("likelihood-ratio set of the profile likelihood (s, the "
+                               "threshold and theta_m maximised); k searched in "
+                               f"({k_top * 1e-3:.3g}, {k_top:.3g}]")
+
+    # maximum likelihood from the grid's best point; theta_m (scalar, with an error) a
+    # nuisance parameter constrained by its Gaussian term, as in k from the shots
+    it0 = len(offs) // 2
+    ib = np.unravel_index(int(np.argmax(logl[..., it0])), logl[..., it0].shape)
+    x0 = [math.log(kk[ib[0]]), math.log(sg[ib[2]])] + ([math.log(pp[ib[1]])] if has_p else [])
+    bounds = [(math.log(k_top * 1e-6), math.log(k_top * 10)),
+              (math.log(s_max * 1e-9), math.log(s_max * 10))]
+    if has_p:
+        bounds.append((math.log(p_lo * 1e-3), math.log(p_top * 10)))
+    tm0 = float(tm[0])
+    if use_err:
+        x0.append(0.0)  # theta_m's offset in standard errors
+        bounds.append((-10.0, 10.0))
+    lo_b, hi_b = np.array([b[0] for b in bounds]), np.array([b[1] for b in bounds])
+
+    def unpack(x):
+        x = np.clip(x, lo_b, hi_b)
+        kv, sv = math.exp(x[0]), math.exp(x[1])
+        pv = math.exp(x[2]) if has_p else 1.0
+        dz = float(x[-1]) if use_err else 0.0
+        if use_err:
+            tmv = np.minimum(np.maximum(tm0 + dz * theta_m_err_deg, 1e-6), 90 - 1e-6)
+            m, mu = collapse_margin(th, tmv, g), np.tan(np.deg2rad(np.full(th.shape, tmv)))
+        else:
+            m, mu = m0, mu0
+        return kv, sv, pv, dz, m, mu
+
+    def nll(x):
+        kv, sv, pv, dz, m, mu = unpack(x)
+        d = _demand(name, kv, pv, peak, arias, nm, imp, mu) - m
+        return -float(special.log_ndtr(sign * d / sv).sum()) + 0.5 * dz * dz
+
+    starts = [x0, [x0[0], x0[1] - 1.0] + x0[2:]]
+    if has_p:  # the nested limit (threshold -> 0: the peak criterion) as a start of its own
+        j0 = np.unravel_index(int(np.argmax(logl[:, 0, :, it0])), logl[:, 0, :, it0].shape)
+        starts.append([math.log(kk[j0[0]]), math.log(sg[j0[1]]), math.log(p_lo)]
+                      + ([0.0] if use_err else []))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        best = None
+        for start in starts:
+            r = optimize.minimize(nll, start, method="Nelder-Mead",
+                                  options={"xatol": 1e-9, "fatol": 1e-11, "maxiter": 40000,
+                                           "maxfev": 80000})
+            r = optimize.minimize(nll, r.x, method="Nelder-Mead",  # restart: NM stalls
+                                  options={"xatol": 1e-9, "fatol": 1e-11, "maxiter": 40000,
+                                           "maxfev": 80000})
+            if best is None or r.fun < best.fun:
+                best = r
+    out.k, out.s_mps2, pv, dz, m, mu = unpack(best.x)
+    if has_p:
+        out.threshold = pv
+    out.theta_m_deg = float(np.mean(tm0 + dz * theta_m_err_deg)) if use_err else float(np.mean(tm))
+    out.loglik = -float(best.fun)
+    out.aic = 2.0 * npar - 2.0 * out.loglik
+    if profiled:  # the maximum lies between grid points: the set holds it
+        out.k_low, out.k_high = min(out.k_low, out.k), max(out.k_high, out.k)
+        out.threshold_low = min(out.threshold_low, out.threshold)
+        out.threshold_high = max(out.threshold_high, out.threshold)
+    pred = _demand(name, out.k, pv, peak, arias, nm, imp, mu) > m
+    out.misclassified = [ids[i] for i in np.flatnonzero(pred != y)]
+    said = []
+    if out.s_mps2 < s_max * 1e-6 or (not out.misclassified and out.loglik > -1e-3):
+        out.status = "separated"
+        said.append("the outcomes are separated (scatter -> 0): the maximum-likelihood "
+                    "values are where the search stopped, not estimates; quote the interval")
+    else:
+        out.status = "fit"
+        said.append("maximum likelihood")
+    if not math.isfinite(out.k_high):
+        said.append(f"k is bounded below only (k > {out.k_low:.3g} at {level:.0%}): the "
+                    "likelihood stays high to the end of the search, where k and the "
+                    "threshold trade off")
+    if out.k_low == 0.0 and math.isfinite(out.k_high):
+        said.append(f"k is bounded above only (k < {out.k_high:.3g} at {level:.0%})")
+    if out.k_low == 0.0 and not math.isfinite(out.k_high):
+        said[-1] = ("k is not determined: the likelihood stays high over the whole search "
+                    "range")
+    if has_p and out.threshold_low == 0.0:
+        said.append(f"the shots allow {'D_c' if name == 'newmark' else 'J_c'} -> 0, where "
+                    "this criterion is the peak's")
+    out.message = "; ".join(said)
+    return out
+
+
+def compare_criteria(features, theta_deg, collapse, theta_m_deg,
+                     g: float = STANDARD_GRAVITY_MPS2, theta_m_err_deg: float | None = None,
+                     run_ids=None, level: float = ONE_SIGMA, criteria=CRITERIA) -> dict:
+    """Fit every criterion and say which the shots prefer.
+
+    Returns
+    -------
+    dict
+        ``{"criteria": {name: CriterionFit.to_dict()}, "preferred": name, "delta_aic": {name:
+        AIC - min AIC}, "distinguishable": bool, "verdict": str, "durations_s": [min, max]}``;
+        ``distinguishable`` is False when the runner-up's AIC lies within
+        :data:`AIC_INDISTINCT` of the best's.
+    """
+    features = list(features)
+    fits = {c: fit_criterion(c, features, theta_deg, collapse, theta_m_deg, g,
+                             theta_m_err_deg, run_ids, level) for c in criteria}
+    ok = {c: f for c, f in fits.items() if np.isfinite(f.aic)}
+    out = {"criteria": {c: f.to_dict() for c, f in fits.items()}, "preferred": None,
+           "delta_aic": {}, "distinguishable": False, "level": level}
+    durs = [f.duration_s for f in features if f.duration_s > 0]
+    out["durations_s"] = [min(durs), max(durs)] if durs else [float("nan")] * 2
+    if not ok:
+        out["verdict"] = "no criterion could be fitted"
+        return out
+    best = min(ok, key=lambda c: ok[c].aic)
+    out["preferred"] = best
+    out["delta_aic"] = {c: f.aic - ok[best].aic for c, f in ok.items()}
+    rivals = sorted(d for c, d in out["delta_aic"].items() if c != best)
+    out["distinguishable"] = bool(rivals) and rivals[0] > AIC_INDISTINCT + 1e-3
+    if out["distinguishable"]:
+        out["verdict"] = (f"{best} is preferred: the next criterion's AIC is {rivals[0]:.1f} "
+                          "higher")
+    else:
+        close = [c for c, d in out["delta_aic"].items() if d <= AIC_INDISTINCT + 1e-3]
+        out["verdict"] = ("the shots cannot tell the criteria apart: "
+                          f"{', '.join(close)} lie within {AIC_INDISTINCT:g} of the lowest AIC "
+                          f"({best})")
+    return out

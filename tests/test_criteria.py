@@ -1,0 +1,216 @@
+"""The collapse criteria (labkit.model.criteria, issue 24) against closed forms and an
+independent generator.
+
+References:
+- Newmark (1965), Geotechnique 15, 139: a rigid block under a rectangular pulse of height A
+  and length t0 with yield acceleration a_y slides D = A t0^2 (A - a_y) / (2 a_y).
+- The half-sine pulse: the closed-form slide of tests/independent_campaigns.py
+  (half_sine_newmark: v(t) integrated analytically, the stop found by brentq), itself checked
+  against scipy's solve_ivp with an event at rtol 1e-12 (agreement 3e-11, below).
+- Arias (1970): I_a = pi / (2 g) int a^2 dt; a half-sine A sin(pi t / T) gives
+  int a^2 dt = A^2 T / 2.
+"""
+
+import json
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from labkit.cli import main
+from labkit.model import (
+    arias_intensity,
+    compare_criteria,
+    fit_criterion,
+    fit_k_from_shots,
+    impulse_above,
+    newmark_displacement,
+    pulse_features,
+)
+from labkit.model.criteria import LEVEL_FRACTIONS, _invert
+from tests.independent_campaigns import G, criterion_campaign, half_sine_newmark
+
+FS = 5e4  # the lab's sampling rate [Hz]
+
+
+def _newmark_reference(a, dt, y, mu=1.0):
+    """Plain-Python reference of the kernel (samples held over their intervals)."""
+    v = d = 0.0
+    for x in a:
+        acc = mu * (x - y)
+        if v > 0 or acc > 0:
+            if v + acc * dt > 0:
+                d += (2 * v + acc * dt) * dt / 2
+                v += acc * dt
+            else:
+                d += v * v / (-2 * acc)
+                v = 0.0
+    return d
+
+
+def _half_sine(A, T, length_s=0.02):
+    t = np.arange(int(round(length_s * FS))) / FS
+    return np.where(t < T, A * np.sin(np.pi * t / T), 0.0)
+
+
+@pytest.mark.parametrize("A,ay,t0", [(10.0, 4.0, 1e-3), (3.0, 0.5, 0.3e-3), (1.0, 0.99, 2e-3)])
+def test_rectangular_pulse_is_newmarks_closed_form(A, ay, t0):
+    a = np.zeros(int(0.05 * FS))
+    a[:int(round(t0 * FS))] = A
+    d, vmax = newmark_displacement(a, 1 / FS, ay)
+    # the held samples are the rectangle exactly: rounding only
+    assert d == pytest.approx(A * t0**2 * (A - ay) / (2 * ay), rel=1e-12)
+    assert vmax == pytest.approx((A - ay) * t0, rel=1e-12)
+    assert d == pytest.approx(_newmark_reference(a, 1 / FS, ay), rel=1e-12)
+
+
+def test_half_sine_closed_form_is_right():
+    """The test's own reference against an ODE solver with an event (independent of both)."""
+    A, T = 10.0, 1e-3
+    for q in (0.05, 0.5, 0.95):  # q >= ~0.72: the block stops inside the pulse
+        y = q * A
+        t1 = T / math.pi * math.asin(q)
+
+        def f(t, s, y=y):
+            return [(A * math.sin(math.pi * t / T) if t < T else 0.0) - y, s[0]]
+
+        def stop(t, s, t1=t1):
+            return s[0] if t > t1 + 1e-12 else 1.0
+        stop.terminal, stop.direction = True, -1
+        r = solve_ivp(f, (t1, 50 * T), [0.0, 0.0], events=stop, rtol=1e-12, atol=1e-18,
+                      max_step=T / 5000)
+        assert half_sine_newmark(A, y, T) == pytest.approx(r.y[1, -1], rel=1e-9)
+
+
+@pytest.mark.parametrize("T", [1e-3, 0.5e-3])
+@pytest.mark.parametrize("q", [0.05, 0.2, 0.5, 0.8])
+def test_half_sine_within_half_a_percent_at_50_kS_per_s(T, q):
+    # measured: <= 0.19 % for these (1 ms: 50 samples, 0.5 ms: 25); held samples are first
+    # order in dt / T, so a yield near the peak (q = 0.9 at 0.5 ms: 1.2 %) needs more samples
+    A = 10.0
+    d, _ = newmark_displacement(_half_sine(A, T), 1 / FS, q * A)
+    assert d == pytest.approx(half_sine_newmark(A, q * A, T), rel=5e-3)
+
+
+def test_displacement_monotone_in_k_and_zero_below_the_critical_level():
+    rng = np.random.default_rng(3)
+    a = _half_sine(8.0, 0.6e-3) + rng.normal(0, 6e-3, 1000)
+    ks = np.linspace(0.01, 1.0, 60)
+    d = [newmark_displacement(k * a, 1 / FS, 0.5, 2.5)[0] for k in ks]
+    assert np.all(np.diff(d) >= 0) and d[-1] > 0
+    peak = a.max()
+    assert newmark_displacement(a, 1 / FS, peak)[0] == 0.0
+    assert newmark_displacement(a, 1 / FS, peak * 1.0001)[0] == 0.0
+    assert impulse_above(a, 1 / FS, peak) == 0.0
+    # mu scales the slide exactly (D = mu x the mu = 1 slide)
+    assert newmark_displacement(a, 1 / FS, 2.0, 2.5)[0] == pytest.approx(
+        2.5 * newmark_displacement(a, 1 / FS, 2.0, 1.0)[0], rel=1e-12)
+
+
+def test_impulse_and_arias_of_a_half_sine():
+    A, T = 5.0, 1e-3
+    a = _half_sine(A, T)
+    # impulse above 0: 2 A T / pi; the samples' sum is the midpoint-free rectangle rule
+    assert impulse_above(a, 1 / FS, 0.0) == pytest.approx(2 * A * T / math.pi, rel=1e-3)
+    assert arias_intensity(a, 1 / FS) == pytest.approx(math.pi / (2 * G) * A**2 * T / 2,
+                                                       rel=1e-3)
+
+
+def test_table_inversion_against_brute_force():
+    """The level at which the tabulated slide equals a target, against bisection on the
+    kernel itself: within the table's spacing (7.5 % in level)."""
+    rng = np.random.default_rng(5)
+    a = _half_sine(6.0, 0.4e-3) + rng.normal(0, 6e-3, 1000)
+    f = pulse_features(a, FS)
+    for target in (1e-9, 1e-8, 1e-7):
+        lvl = _invert(f.newmark_m[None, :], LEVEL_FRACTIONS, np.array([target]))[0]
+        lo, hi = 1e-4, f.peak_mps2
+        for _ in range(60):
+            mid = math.sqrt(lo * hi)
+            lo, hi = (mid, hi) if newmark_displacement(a, 1 / FS, mid)[0] > target else (lo, mid)
+        assert lvl * f.peak_mps2 == pytest.approx(lo, rel=0.02)
+
+
+def _features(alpha, tau, rng, noise=6e-3):
+    t = np.arange(int(5e-3 * FS)) / FS
+    return [pulse_features(np.where(t < T, a * np.sin(np.pi * t / T), 0.0)
+                           + rng.normal(0, noise, t.size), FS) for a, T in zip(alpha, tau, strict=True)]
+
+
+def test_peak_criterion_is_k_from_the_shots():
+    """The comparison's peak row is labkit's k from the shots: the same maximum and the same
+    integrated interval (grids differ: 1e-3 and 1 %)."""
+    rng = np.random.default_rng(7)
+    alpha, tau, th, y, tm, sem = criterion_campaign(rng, "peak", s=0.05)
+    fit = fit_criterion("peak", _features(alpha, tau, rng), th, y, tm, theta_m_err_deg=sem)
+    ref = fit_k_from_shots(alpha, th, y, tm, theta_m_err_deg=sem)
+    assert ref.status == fit.status == "fit"
+    # alpha_peak read from the noisy record differs from the true one by ~noise: 1e-3
+    assert fit.k == pytest.approx(ref.k, rel=3e-3)
+    assert fit.loglik == pytest.approx(ref.loglike, abs=0.02)
+    assert fit.k_low == pytest.approx(ref.k_low, rel=0.01)
+    assert fit.k_high == pytest.approx(ref.k_high, rel=0.01)
+
+
+def test_newmark_campaign_prefers_a_duration_criterion_and_names_misclassified():
+    """Under Newmark's block with durations varied 4x the peak criterion misclassifies
+    shots a duration-aware criterion classifies; the nested newmark fit is never worse."""
+    rng = np.random.default_rng([24, 1])
+    alpha, tau, th, y, tm, sem = criterion_campaign(rng, "newmark", d_c=1e-8)
+    ids = [f"R{i}" for i in range(len(y))]
+    cmp = compare_criteria(_features(alpha, tau, rng), th, y, tm, theta_m_err_deg=sem,
+                           run_ids=ids)
+    c = cmp["criteria"]
+    assert c["newmark"]["loglik"] >= c["peak"]["loglik"] - 1e-6  # nested: D_c -> 0 is peak
+    assert cmp["preferred"] != "peak"
+    assert cmp["delta_aic"]["peak"] > 10  # measured 22.0 on this seed
+    assert len(c["peak"]["misclassified"]) >= 5 and set(c["peak"]["misclassified"]) <= set(ids)
+    assert c["newmark"]["misclassified"] == []
+    # (whether the intervals cover the truth is a rate, measured over many campaigns in
+    # benchmarks/criteria_coverage.py, not a property of one seed)
+
+
+def test_one_duration_says_the_criteria_cannot_be_told_apart():
+    """All pulses 1 ms long: peak and slide rank the shots alike, so the output says so."""
+    rng = np.random.default_rng(11)
+    alpha, tau, th, y, tm, sem = criterion_campaign(rng, "peak", s=0.05,
+                                                    durations=(1e-3, 1e-3))
+    cmp = compare_criteria(_features(alpha, tau, rng), th, y, tm, theta_m_err_deg=sem)
+    assert not cmp["distinguishable"]
+    assert "cannot tell the criteria apart" in cmp["verdict"]
+    assert cmp["durations_s"][1] == pytest.approx(cmp["durations_s"][0], rel=0.1)
+
+
+def test_bad_input_is_refused():
+    with pytest.raises(ValueError, match="criterion"):
+        fit_criterion("sliding", [], [], [], 60.0)
+    with pytest.raises(ValueError, match="dt_s"):
+        newmark_displacement([1.0, 2.0], 0.0, 1.0)
+    with pytest.raises(ValueError, match="non-finite"):
+        newmark_displacement([1.0, np.nan], 1e-5, 1.0)
+
+
+def test_criteria_cli_json_on_a_newmark_campaign(tmp_path, capsys):
+    assert main(["synth", "--out", str(tmp_path / "c"), "--seed", "3", "--pulse-ms", "0.25,1",
+                 "--criterion", "newmark", "--critical-displacement-um", "0.01"]) == 0
+    truth = json.loads((tmp_path / "c" / "truth.json").read_text())
+    assert truth["criterion"] == "newmark" and truth["critical_displacement_m"] == 1e-8
+    taus = [s["pulse_s"] for s in truth["shots"]]
+    assert 0.25e-3 <= min(taus) and max(taus) <= 1e-3 and max(taus) / min(taus) > 3.5
+    capsys.readouterr()
+    assert main(["criteria", str(tmp_path / "c"), "--json", "--quiet"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out["criteria"]) == {"peak", "newmark", "impulse", "arias"}
+    for f in out["criteria"].values():
+        assert {"k", "k_low", "k_high", "loglik", "aic", "misclassified", "n"} <= set(f)
+    best = min(out["criteria"], key=lambda c: out["criteria"][c]["aic"])
+    assert out["preferred"] == best == "newmark"  # measured: dAIC 4.1 to the next
+    assert main(["criteria", str(tmp_path / "c"), "--quiet"]) == 0
+    text = capsys.readouterr().out
+    assert "verdict: newmark is preferred" in text and "misclassified" in text
+
+
+def test_synth_newmark_needs_its_displacement(tmp_path, capsys):
+    assert main(["synth", "--out", str(tmp_path / "c"), "--criterion", "newmark"]) == 2
+    assert "critical_displacement_m" in capsys.readouterr().err
