@@ -9,7 +9,7 @@ Each shot's record is the pulse sampled at 50 kS/s with 6 mm/s2 white noise, tab
 labkit.model.pulse_features, and every criterion is fitted (labkit.model.compare_criteria).
 A third family has one duration (1 ms) for every shot, generated under newmark.
 
-    python benchmarks/criteria_coverage.py [--campaigns 40] [--scatter 0.02]
+    python benchmarks/criteria_coverage.py [--campaigns 40] [--scatter 0.02] [--shots 60]
 
 Prints, per family: how often each criterion is preferred, how often the output says the
 criteria cannot be told apart, and how often each criterion's 68 % interval holds the true k;
@@ -49,7 +49,7 @@ def records(alpha, tau, rng, length_s=5e-3):
     return out
 
 
-def one_family(name, gen, durations, n, seed, k, s, d_c):
+def one_family(name, gen, durations, n, seed, k, s, d_c, n_shots=60):
     rng = np.random.default_rng(seed)
     pref = {c: 0 for c in CRITERIA}
     indistinct = 0
@@ -57,7 +57,7 @@ def one_family(name, gen, durations, n, seed, k, s, d_c):
     bounded = {c: 0 for c in CRITERIA}
     for _ in range(n):
         alpha, tau, th, y, tm, sem = criterion_campaign(rng, gen, k=k, s=s, d_c=d_c,
-                                                        durations=durations)
+                                                        durations=durations, n_shots=n_shots)
         cmp = compare_criteria(records(alpha, tau, rng), th, y, tm, theta_m_err_deg=sem)
         pref[cmp["preferred"]] += 1
         indistinct += not cmp["distinguishable"]
@@ -65,6 +65,7 @@ def one_family(name, gen, durations, n, seed, k, s, d_c):
             cover[c].append(f["k_low"] <= k <= f["k_high"])
             bounded[c] += not math.isfinite(f["k_high"])
     row = {"family": name, "generator": gen, "durations_s": list(durations), "n": n,
+           "shots_per_campaign": n_shots,
            "preferred": {c: v / n for c, v in pref.items()},
            "indistinguishable": indistinct / n,
            "coverage": {c: float(np.mean(v)) for c, v in cover.items()},
@@ -86,6 +87,10 @@ def main(argv=None):
     ap.add_argument("--k", type=float, default=0.034)
     ap.add_argument("--critical-displacement", type=float, default=1e-8)
     ap.add_argument("--seed", type=int, default=24)
+    ap.add_argument("--shots", type=int, default=60, help="shots per campaign")
+    ap.add_argument("--families", default="peak,newmark,newmark-1ms",
+                    help="which families, of peak,newmark,newmark-1ms")
+    ap.add_argument("--name", default="criteria_coverage", help="output file's stem")
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "benchmarks")
     a = ap.parse_args(argv)
     from benchmarks.startup import cpu_model
@@ -96,13 +101,19 @@ def main(argv=None):
     fams = [("peak, 0.25-1 ms", "peak", (0.25e-3, 1e-3)),
             ("newmark, 0.25-1 ms", "newmark", (0.25e-3, 1e-3)),
             ("newmark, 1 ms only", "newmark", (1e-3, 1e-3))]
+    keys = ["peak", "newmark", "newmark-1ms"]
+    want = a.families.split(",")
     for i, (name, gen, dur) in enumerate(fams):
+        if keys[i] not in want:
+            continue
         out["rows"].append(one_family(name, gen, dur, a.campaigns, [a.seed, i], a.k,
-                                      a.scatter, a.critical_displacement))
+                                      a.scatter, a.critical_displacement, a.shots))
     out["wall_s"] = time.perf_counter() - t0
     a.out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(a.out / "criteria_coverage.json", json.dumps(out, indent=2) + "\n")
-    print(f"written: {a.out / 'criteria_coverage.json'} in {out['wall_s']:.0f} s")
+    out["shots_per_campaign"] = a.shots
+    path = a.out / f"{a.name}.json"
+    atomic_write_text(path, json.dumps(out, indent=2) + "\n")
+    print(f"written: {path} in {out['wall_s']:.0f} s")
 
 
 if __name__ == "__main__":

@@ -28,7 +28,7 @@ from .files import atomic_write_text  # noqa: E402
 from .state import FIXED  # noqa: E402
 from .threads import cpu_model  # noqa: E402
 
-__all__ = ["write_campaign_report", "PAPER_THETA_M"]
+__all__ = ["write_campaign_report", "slide_against_motion", "PAPER_THETA_M"]
 
 #: The paper's tilt tests: the dry pile's surface flow, and the plateau mean of theta_m for
 #: 0.0069 <= W <= 0.020 [deg] (Sec. 3).
@@ -431,6 +431,122 @@ def own_angle_fits(impacts, layer_slip: dict, g: float = G,
     return rows
 
 
+#: the column of the slide-against-motion table
+RHO = "rank correlation with the layer's motion"
+RHO_PEAK = "the same for the peak's excess k alpha_peak - a_c"
+
+
+def slide_against_motion(impacts, labkit_report) -> dict | None:
+    """The sliding block labkit computes from each shot's sensor record against the layer's
+    own motion after the shot (issue 24, item 3).
+
+    Reads labkit's ``criteria_shots.csv`` (each fitted shot's Newmark slide over a grid of k:
+    the block of friction tan theta_m driven by k a(t) of the record labkit reduced, theta_m
+    as labkit has it) and pairs it with the DEM's mean downslope displacement of the layer's
+    grains from the impact to the end of the shot (``mean_downslope_d`` x d). Per k: the
+    Spearman rank correlation of the two over the shots, and how many slide at all. None
+    when the labkit report has no such file.
+    """
+    from scipy.stats import spearmanr
+
+    p = Path(labkit_report) / "criteria_shots.csv" if labkit_report is not None else None
+    if p is None or not p.exists():
+        return None
+    import pandas as pd
+
+    tab = pd.read_csv(p)
+    dem = {s["run_id"]: s["mean_downslope_d"] * s["spec"]["grain_d_m"] for s in impacts}
+    tab = tab[tab["run_id"].isin(list(dem))]
+    if len(tab) < 3:
+        return None
+    moved = np.array([dem[r] for r in tab["run_id"]])
+    a_c = collapse_margin(tab["theta_deg"].to_numpy(float), tab["theta_m_deg"].to_numpy(float))
+    rows = []
+    for col in (c for c in tab.columns if c.startswith("slide_m_k")):
+        d = tab[col].to_numpy(float)
+        k = float(col[len("slide_m_k"):])
+        n_slide = int((d > 0).sum())
+        rho = float(spearmanr(d, moved).statistic) if 0 < n_slide and np.ptp(d) > 0 else math.nan
+        # the control: the same k and a_c, the peak instead of the pulse's time course
+        excess = k * tab["alpha_peak_mps2"].to_numpy(float) - a_c
+        rows.append({"k": k, "shots": len(d), "sliding": n_slide, RHO: rho,
+                     RHO_PEAK: float(spearmanr(excess, moved).statistic)})
+    ok = [r for r in rows if math.isfinite(r[RHO])]
+    best = max(ok, key=lambda r: r[RHO]) if ok else None
+    pairs = None
+    if best is not None:
+        col = f"slide_m_k{best['k']:.4g}"
+        pairs = {"dem_m": moved, "slide_m": tab[col].to_numpy(float),
+                 "collapse": (tab["outcome"] == "collapse").to_numpy(),
+                 "duration_s": tab["duration_s"].to_numpy(float)}
+    peak_rho = float(spearmanr(tab["alpha_peak_mps2"], moved).statistic)
+    return {"rows": rows, "best": best, "pairs": pairs, "n": len(tab),
+            "peak_rank_correlation": peak_rho}
+
+
+def _fig_slide(sm, out: Path) -> Path | None:
+    pr = sm["pairs"]
+    if pr is None:
+        return None
+    fig, ax = plt.subplots(figsize=(6, 4.2))
+    sl = pr["slide_m"]
+    pos = sl[(sl > 0) & np.isfinite(sl)]
+    floor = pos.min() / 10 if pos.size else 1e-12
+    x = np.maximum(pr["dem_m"], 1e-9)
+    # no slide: the grey band at the bottom; a_c <= 0 (slides with no impact): at the top
+    y = np.where(np.isinf(sl), pos.max() * 3 if pos.size else 1.0,
+                 np.where(sl > 0, sl, floor))
+    c = pr["collapse"]
+    ax.scatter(x[~c], y[~c], marker="o", facecolors="none", edgecolors="C0", s=22,
+               label="crater")
+    ax.scatter(x[c], y[c], marker="x", color="C3", s=22, label="collapse")
+    ax.axhspan(floor / 2, floor * 2, color="0.9", zorder=0)
+    ax.set(xscale="log", yscale="log", ylim=(floor / 2, max(float(y.max()) * 2, floor * 10)),
+           xlabel="the layer's mean downslope displacement after the shot (DEM) [m]",
+           ylabel="Newmark slide from the sensor record [m]\n(grey band: no slide)")
+    ax.set_title(f"k = {sm['best']['k']:.3g}: the best rank correlation, "
+                 f"{sm['best'][RHO]:.2f}",
+                 fontsize=9)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    return _save(fig, out / "slide_vs_motion")
+
+
+def _criteria_html(labkit_report, sm) -> str:
+    """labkit's criteria comparison (its criteria.json) and the slide against the motion."""
+    p = Path(labkit_report) / "criteria.json" if labkit_report is not None else None
+    if p is None or not p.exists():
+        return ("<p>Which part of the pulse: run <code>labkit report</code> on the campaign "
+                "folder and give its folder to this report.</p>")
+    cj = json.loads(p.read_text())
+    rows = []
+    for name, f in cj["criteria"].items():
+        rows.append({"criterion": name, "k": f.get("k"), "k low (68 %)": f.get("k_low"),
+                     "k high (68 %)": f.get("k_high"), "threshold": f.get("threshold"),
+                     "log-likelihood": f.get("loglik"), "AIC": f.get("aic"),
+                     "AIC above the lowest": cj["delta_aic"].get(name),
+                     "misclassified": f"{len(f.get('misclassified') or [])} of {f.get('n')}"})
+    text = (f"<p>labkit's comparison of the criteria on this campaign's shots (its "
+            f"<code>criteria.json</code>): <b>{html.escape(cj['verdict'])}</b>.</p>"
+            + _table(rows))
+    if sm is not None and sm["best"] is not None:
+        b = sm["best"]
+        text += (f"<p>The sliding block against the layer's own motion, over {sm['n']} shots: "
+                 f"the rank correlation of labkit's Newmark slide (from each shot's sensor "
+                 f"record) with the DEM's mean downslope displacement after the shot is "
+                 f"highest at k = {b['k']:.3g} "
+                 f"({b[RHO]:.2f}, "
+                 f"{b['sliding']} shots sliding at all); at the same k, the peak's excess "
+                 f"over the critical level, k alpha_peak - a_c (the control: the same shots, "
+                 f"k and a_c, the peak in place of the pulse's time course), ranks them "
+                 f"{b[RHO_PEAK]:.2f}, and alpha_peak alone {sm['peak_rank_correlation']:.2f}. "
+                 "Absolute sizes are not compared: the record is on the lab's clock, the "
+                 "displacement on the DEM's.</p>")
+        shown = [{c: v for c, v in r.items() if c != "shots"} for i, r in enumerate(sm["rows"])
+                 if r["sliding"] > 0 and (i % 2 == 0 or r is b)]
+        text += _table(shown)
+    return text
+
+
 def write_campaign_report(campaign_dir, report_dir, labkit_report=None) -> Path:
     """Figures and ``index.html`` for a campaign folder written by :func:`dem.campaign
     .run_campaign`; ``labkit_report``: the folder of ``labkit report`` on it (for its k)."""
@@ -551,6 +667,14 @@ def write_campaign_report(campaign_dir, report_dir, labkit_report=None) -> Path:
     f = _fig_records(campaign, impacts, out)
     if f:
         figs.append((f, "Base records of the fastest crater and the fastest collapse."))
+    sm = slide_against_motion(impacts, labkit_report)
+    criteria_html = _criteria_html(labkit_report, sm)
+    f = _fig_slide(sm, out) if sm is not None else None
+    if f:
+        figs.append((f, "Each shot's Newmark slide, computed by labkit from its sensor record "
+                         "at the k whose slides rank the shots most like the layer's own "
+                         "motion, against that motion (the DEM's mean downslope displacement "
+                         "after the shot)."))
     per_w = []
     for W in sorted({s["W"] for s in impacts}):
         sw = [s for s in impacts if s["W"] == W]
@@ -661,6 +785,8 @@ angle"). A k outside its own interval (the likelihood integrated over the scatte
 two readings of the likelihood disagree: the block model's threshold describes those shots
 poorly.</p>
 {_table(own_fits) if own_fits else "<p>No wet impacts.</p>"}
+<h3>Which part of the pulse: the peak or its time course?</h3>
+{criteria_html}
 {holds_html}
 {_table(per_w)}
 <p>Controls (the projectile placed at rest where an impact's starts, at the angle of impacts on

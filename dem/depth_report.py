@@ -22,6 +22,8 @@ import numpy as np  # noqa: E402
 from labkit.model import collapse_margin  # noqa: E402
 
 from .campaign_report import (  # noqa: E402
+    RHO,
+    RHO_PEAK,
     _img,
     _save,
     _shots,
@@ -30,6 +32,7 @@ from .campaign_report import (  # noqa: E402
     lab_alphas,
     outcome_by_distance,
     outcome_legend,
+    slide_against_motion,
     write_campaign_report,
 )
 from .files import atomic_write_text  # noqa: E402
@@ -213,6 +216,27 @@ def _verdict(r) -> str:
     return "compatible with the law (the shots' interval meets k_law +/- 2 sd)"
 
 
+def _criteria_said(r) -> str:
+    """Which criterion labkit's comparison prefers at this depth (its criteria.json)."""
+    p = Path(r["labkit_dir"]) / "criteria.json"
+    if not r["labkit"] or not p.exists():
+        return "-"
+    cj = json.loads(p.read_text())
+    if cj.get("preferred") is None:
+        return cj.get("verdict", "-")
+    return (f"{cj['preferred']} preferred" if cj["distinguishable"] else
+            f"cannot tell apart ({cj['verdict'].split(': ', 1)[-1]})")
+
+
+def _slide_said(r) -> str:
+    """labkit's Newmark slide against the DEM layer's motion at this depth, best k."""
+    sm = slide_against_motion(r["impacts"], r["labkit_dir"]) if r["labkit"] else None
+    if sm is None or sm["best"] is None:
+        return "-"
+    b = sm["best"]
+    return f"{b[RHO]:.2f} at k = {b['k']:.3g} ({b[RHO_PEAK]:.2f}), {sm['n']} shots"
+
+
 def write_depth_report(study_dir, report_dir) -> Path:
     """``index.html`` of a depth study, with each depth's campaign page in ``report_dir/DEPTH``
     (labkit's reading of that depth where ``study_dir/DEPTH/labkit`` holds it)."""
@@ -255,6 +279,9 @@ def write_depth_report(study_dir, report_dir) -> Path:
                 f"{r['counting']['k_low']:.3g}-{r['counting']['k_high']:.3g} "
                 f"({r['counting']['misclassified']} of {r['counting']['n']} misclassified; "
                 f"{r['helped']} left out)" if r["counting"].get("n") else "-"),
+            "criteria (labkit, AIC)": _criteria_said(r),
+            "slide against the layer's motion (rank correlation; the peak's excess)":
+                _slide_said(r),
             "wall time [s]": r["wall_s"], "core time of its tasks [s]": r["task_wall_s"],
         })
     by_dist = []

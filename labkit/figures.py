@@ -295,7 +295,9 @@ def criteria_figure(shots: pd.DataFrame, slides_m, theta_m_deg: float, k_peak: f
     a = shots["alpha_peak_mps2"].to_numpy()
     d = np.asarray(slides_m, float)
     coll = (shots["outcome"] == "collapse").to_numpy()
-    pos = d[d > 0]
+    pos = d[(d > 0) & np.isfinite(d)]
+    top = float(pos.max()) * 3 if pos.size else 1.0
+    d = np.where(np.isinf(d), top, d)  # a_c <= 0: slides with no impact, drawn at the top
     floor = (pos.min() / 10 if pos.size else (d_c_m / 100 if d_c_m > 0 else 1e-12))
     for sel, style in ((~coll, CLASS_STYLE["crater"]), (coll, CLASS_STYLE["collapse"])):
         ax1.scatter(th[sel], a[sel], s=22, **style)
@@ -315,7 +317,7 @@ def criteria_figure(shots: pd.DataFrame, slides_m, theta_m_deg: float, k_peak: f
         ax2.plot([], [], " ", label=f"$D_c$ = {d_c_m:.2g} m (below the axis)")
     ax2.axhspan(floor / 2, floor * 2, color="0.9", zorder=0)
     ax2.set_yscale("log")
-    ax2.set_ylim(floor / 2, max(float(pos.max()) * 3 if pos.size else floor * 10, floor * 10))
+    ax2.set_ylim(floor / 2, max(top * 1.5, floor * 10))
     ax2.set_xlabel(r"$\theta$ [deg]")
     ax2.set_ylabel("Newmark slide D [m] (grey band: D = 0)")
     ax2.set_title(f"sliding block, k = {k_newmark:.3g}", fontsize=9)

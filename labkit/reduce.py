@@ -453,7 +453,7 @@ def fit_baseline(x: np.ndarray, fs: float, i_onset: int,
 
 
 def first_pulse(y: np.ndarray, i_onset: int) -> tuple[int, float]:
-    """End (exclusive) and largest |y| of the first pulse after the onset: the samples from the
+    """End (exclusive) and largest abs(y) of the first pulse after the onset: the samples from the
     onset until y (baseline removed) first crosses zero against the sign of its departure."""
     if i_onset >= len(y):
         return i_onset, 0.0
@@ -465,7 +465,7 @@ def first_pulse(y: np.ndarray, i_onset: int) -> tuple[int, float]:
 
 def pulse_decay(y: np.ndarray, i_onset: int, pulse_end: int, pulse_max: float) -> int | None:
     """Index where the first pulse has decayed: the first sample from ``pulse_end`` on where
-    the record's envelope (the largest |y| over the trailing PULSE_ENVELOPE_WINDOWS pulse
+    the record's envelope (the largest abs(y) over the trailing PULSE_ENVELOPE_WINDOWS pulse
     lengths) is below PULSE_DECAY_FRACTION of the first pulse's peak ``pulse_max``; None if it
     never is (the record rings on, or builds up, to its end)."""
     from scipy.ndimage import maximum_filter1d
@@ -500,7 +500,7 @@ def pick_peak(y: np.ndarray, i_start: int, i_stop: int, refine: bool = True,
     Returns (index, sub-sample offset in samples, signed value).
 
     With ``refine``, a parabola is fitted by least squares to the samples around the maximum
-    of |y| that stay above ``top_fraction`` of it (at most ``max_half_width`` on each side):
+    of abs(y) that stay above ``top_fraction`` of it (at most ``max_half_width`` on each side):
     its vertex gives the offset and the value. Averaging over the top of the pulse cuts the
     noise on alpha_peak by about the square root of the number of samples there. A top of
     fewer than 5 samples is not resolved: the sample value is kept
@@ -578,7 +578,7 @@ def post_event_level(y: np.ndarray, pulse_end: int, noise: float, pulse_max: flo
 def clipped_samples(x: np.ndarray, clip_level: float | None = None, min_run: int = 3) -> int:
     """Number of samples that look saturated.
 
-    With ``clip_level`` [same unit as x]: samples with |x| >= clip_level. Without: samples in
+    With ``clip_level`` [same unit as x]: samples with abs(x) >= clip_level. Without: samples in
     runs of at least ``min_run`` consecutive equal values at the record's maximum or minimum.
     """
     if clip_level is not None:

@@ -398,7 +398,7 @@ flags).</p>
 <h3>Input files (SHA-256; every waveform's hash is in shots.csv)</h3>{_table(hashes)}
 <h3>Reduction parameters</h3>{_table(params)}
 <h3>Versions</h3>{_table(vers)}
-<h2>Files</h2><p>{" ".join(f"<code>{n}</code>" for n in list(tables) + ["k.json"])}, figures as PNG
+<h2>Files</h2><p>{" ".join(f"<code>{n}</code>" for n in list(tables) + ["k.json", "criteria.json", "criteria_shots.csv"])}, figures as PNG
 and SVG.</p>
 <h2>Cite</h2><p>S. Takizawa, H. Niiya, T. Tanabe, H. Nishimori, H. Katsuragi, "Impact-induced
 collapse of an inclined wet granular layer".</p>
@@ -409,7 +409,12 @@ collapse of an inclined wet granular layer".</p>
     for p in f1 + f2 + (f3 or []) + (f4 or []):
         paths[p.name] = p
     paths["criteria.json"] = out / "criteria.json"
+    paths["criteria_shots.csv"] = out / "criteria_shots.csv"
     return paths
+
+
+#: k at which criteria_shots.csv gives each shot's Newmark slide (7 per decade).
+SLIDE_K_GRID = np.geomspace(1e-3, 10.0, 29)
 
 
 def _criteria_section(a: Analysis, out: Path):
@@ -448,14 +453,24 @@ def _criteria_section(a: Analysis, out: Path):
     notes = "".join(f"<p class='warn'>{html.escape(name)}: {html.escape(f['message'])}</p>"
                     for name, f in crit.items()
                     if f["status"] != "too_few" and f["message"] != "maximum likelihood")
+    # every fitted shot's measures, and its Newmark slide over a grid of k (what a simulated
+    # campaign's report compares with the layer's own motion: dem.campaign_report)
+    shots = a.fit_shots[a.fit_shots["run_id"].isin(list(a.ingest.pulses))]
+    g = a.ingest.campaign.setup.gravity_mps2
+    tm = (a.plateau["mean_deg"] if a.theta_m_mode == "plateau" else
+          theta_m_at(shots["W"].to_numpy(), a.theta_m_tbl)[0])
+    feats = [a.ingest.pulses[r] for r in shots["run_id"]]
+    per_shot = shots[["run_id", "W", "theta_deg", "outcome", "alpha_peak_mps2"]].copy()
+    per_shot["theta_m_deg"] = np.broadcast_to(np.asarray(tm, float), len(shots))
+    per_shot["duration_s"] = [f.duration_s for f in feats]
+    per_shot["arias_mps"] = [f.arias_mps for f in feats]
+    for kv in SLIDE_K_GRID:
+        per_shot[f"slide_m_k{kv:.4g}"] = shot_slides(feats, kv, shots["theta_deg"].to_numpy(),
+                                                     tm, g)
+    atomic_write_text(out / "criteria_shots.csv", _csv(per_shot))
     fig_html, f4 = "", None
     nm = crit.get("newmark", {})
     if nm.get("status") in ("fit", "separated") and len(a.fit_shots):
-        shots = a.fit_shots[a.fit_shots["run_id"].isin(list(a.ingest.pulses))]
-        tm = (a.plateau["mean_deg"] if a.theta_m_mode == "plateau" else
-              theta_m_at(shots["W"].to_numpy(), a.theta_m_tbl)[0])
-        feats = [a.ingest.pulses[r] for r in shots["run_id"]]
-        g = a.ingest.campaign.setup.gravity_mps2
         slides = shot_slides(feats, nm["k"], shots["theta_deg"].to_numpy(), tm, g)
         f4 = save_figure(criteria_figure(shots, slides, float(np.mean(tm)), crit["peak"]["k"],
                                          nm["k"], nm["threshold"], g), out / "criteria")
@@ -487,6 +502,7 @@ difference below {AIC_INDISTINCT:g} does not tell two criteria apart. {dur}</p>
 because k and the threshold trade off along a ridge (at yields far below the peak the slide
 depends on the impulse alone) over which no prior is neutral. A profile interval covers less
 often than its level on small campaigns (benchmarks/criteria_coverage.py measures it).
-Every number is in <code>criteria.json</code>.</p>"""
+Every number is in <code>criteria.json</code>; each shot's pulse duration, Arias intensity and
+Newmark slide at k from 0.001 to 10 in <code>criteria_shots.csv</code>.</p>"""
     return html_, f4
 

@@ -214,3 +214,33 @@ def test_criteria_cli_json_on_a_newmark_campaign(tmp_path, capsys):
 def test_synth_newmark_needs_its_displacement(tmp_path, capsys):
     assert main(["synth", "--out", str(tmp_path / "c"), "--criterion", "newmark"]) == 2
     assert "critical_displacement_m" in capsys.readouterr().err
+
+
+def test_slide_against_motion_reads_labkits_table(tmp_path):
+    """dem's comparison of labkit's slides with the layer's motion (dem.campaign_report):
+    from the files alone; a slide ranked exactly as the motion gives rank correlation 1 at
+    that k, and the control column (the peak's excess) is computed from the same shots."""
+    import pandas as pd
+
+    from dem.campaign_report import RHO, RHO_PEAK, slide_against_motion
+
+    rng = np.random.default_rng(2)
+    n = 12
+    moved = np.sort(rng.uniform(1e-4, 1e-2, n))
+    d = 0.01  # grain diameter [m]
+    impacts = [{"run_id": f"S{i}", "mean_downslope_d": m / d, "spec": {"grain_d_m": d}}
+               for i, m in enumerate(moved)]
+    tab = pd.DataFrame({"run_id": [f"S{i}" for i in range(n)], "W": 0.01,
+                        "theta_deg": 60.0, "outcome": ["crater"] * 6 + ["collapse"] * 6,
+                        "alpha_peak_mps2": rng.uniform(1, 10, n), "theta_m_deg": 68.0,
+                        "duration_s": 5e-4, "arias_mps": 1e-3,
+                        "slide_m_k0.1": moved * 1e-3,  # ranked as the motion
+                        "slide_m_k1": moved[::-1] * 1e-3})  # ranked the other way
+    tab.to_csv(tmp_path / "criteria_shots.csv", index=False)
+    sm = slide_against_motion(impacts, tmp_path)
+    rows = {r["k"]: r for r in sm["rows"]}
+    assert rows[0.1][RHO] == pytest.approx(1.0) and rows[1.0][RHO] == pytest.approx(-1.0)
+    assert sm["best"]["k"] == 0.1 and sm["n"] == n
+    # the peak's excess at one theta is a monotone map of alpha_peak: the same rank order
+    assert rows[0.1][RHO_PEAK] == pytest.approx(sm["peak_rank_correlation"])
+    assert slide_against_motion(impacts, tmp_path / "none") is None

@@ -6,6 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from labkit.analysis import analyse_campaign
@@ -38,6 +39,21 @@ def test_report_files_and_content(report):
     # the plateau estimate is consistent with the synthetic truth
     p = k["theta_m_plateau"]
     assert abs(p["mean_deg"] - truth["theta_m_plateau_deg"]) < 4 * p["sem_deg"]
+    # the criteria (issue 24): the section, criteria.json as the CLI gives it, and each
+    # fitted shot's slide over the k grid, the same shots as the k fit
+    assert "Which part of the pulse collapses the layer" in html
+    cj = json.loads(paths["criteria.json"].read_text())
+    assert set(cj["criteria"]) == {"peak", "newmark", "impulse", "arias"}
+    assert cj["criteria"]["peak"]["n"] == an.shot_fit.n
+    import pandas as pd
+
+    per = pd.read_csv(paths["criteria_shots.csv"])
+    assert list(per["run_id"]) == list(an.fit_shots["run_id"])
+    cols = [c for c in per.columns if c.startswith("slide_m_k")]
+    assert len(cols) == 29 and (per[cols].to_numpy() >= 0).all()
+    v = per[cols].to_numpy()
+    v = np.where(np.isinf(v), 1e300, v)  # (inf: a_c <= 0, the layer slides with no impact)
+    assert (np.diff(v, axis=1) >= 0).all()  # D grows with k
 
 
 def test_report_renders_in_headless_chromium(report, tmp_path):

@@ -34,12 +34,16 @@ P(collapse) = Phi((Y* - a_c) / s), s [m/s2]. So the scatter has one meaning in e
 criterion, the likelihoods are comparable, and the peak criterion is newmark's (and
 impulse's) limit D_c -> 0: the models nest.
 
-- Maximum likelihood (theta_m at its nominal value in every criterion alike): k, the
-  threshold D_c or J_c, s; log L; AIC = 2 n_par - 2 log L; the misclassified shots.
-- Intervals: the likelihood integrated over s (uniform on (0, s_max]), the threshold
-  (log-uniform over six decades below the largest the shots can reach) and theta_m (normal
-  with its standard error), as :func:`~labkit.model.k_shots.shot_likelihood_k` does for the
-  peak criterion; k uniform on (0, k_top].
+- Maximum likelihood: k (or c), the threshold D_c or J_c, s, and theta_m as a nuisance
+  parameter constrained by its standard error (a scalar theta_m with an error, as k from the
+  shots fits it), in every criterion alike; log L; AIC = 2 n_par - 2 log L (theta_m, the same
+  in every criterion, is not counted); the misclassified shots.
+- Intervals: peak and arias as :func:`~labkit.model.k_shots.shot_likelihood_k` does (the
+  likelihood integrated over s, uniform on (0, s_max], and theta_m, normal with its standard
+  error; k uniform on (0, k_top]). Newmark and impulse: the likelihood-ratio set of the
+  profile likelihood (s, the threshold and theta_m maximised; -2 log ratio <= chi2_1 at the
+  level), because k and the threshold trade off along a ridge over which no prior is neutral;
+  a bound where the set reaches the end of the search.
 
 Units in brackets; SI throughout.
 """
@@ -266,7 +270,9 @@ def shot_slides(features, k: float, theta_deg, theta_m_deg,
                 g: float = STANDARD_GRAVITY_MPS2) -> np.ndarray:
     """Each shot's Newmark slide D [m] at k [-]: the block of friction mu = tan theta_m
     driven by k a(t) against a_c = g (cos theta - sin theta / tan theta_m), read from the
-    shot's table (log-log between tabulated levels; 0 where k alpha_peak <= a_c)."""
+    shot's table (log-log between tabulated levels; 0 where k alpha_peak <= a_c; inf where
+    a_c <= 0, a layer that slides with no impact; below the lowest tabulated level, growing
+    as 1 / level, the rule :func:`fit_criterion` inverts)."""
     th = np.asarray(theta_deg, float)
     tm = np.broadcast_to(np.asarray(theta_m_deg, float), th.shape)
     a_c = collapse_margin(th, tm, g)
@@ -274,12 +280,15 @@ def shot_slides(features, k: float, theta_deg, theta_m_deg,
     out = np.zeros(len(th))
     lf = np.log(LEVEL_FRACTIONS)
     for i, f in enumerate(features):
+        if a_c[i] <= 0:
+            out[i] = math.inf
+            continue
         if not (f.peak_mps2 > 0 and a_c[i] < k * f.peak_mps2):
             continue
-        frac = max(a_c[i], 0.0) / (k * f.peak_mps2)
+        frac = a_c[i] / (k * f.peak_mps2)
         row = np.asarray(f.newmark_m, float)
         if frac <= LEVEL_FRACTIONS[0]:
-            d1 = row[0] * LEVEL_FRACTIONS[0] / max(frac, 1e-300)
+            d1 = row[0] * LEVEL_FRACTIONS[0] / frac
         else:
             j = int(np.searchsorted(LEVEL_FRACTIONS, frac)) - 1
             a, b = row[j], row[j + 1]
@@ -581,6 +590,10 @@ def fit_criterion(name: str, features, theta_deg, collapse, theta_m_deg,
     if out.k_low == 0.0 and not math.isfinite(out.k_high):
         said[-1] = ("k is not determined: the likelihood stays high over the whole search "
                     "range")
+    if has_p and out.k >= k_top * 0.999:
+        said.append(f"k ended at or beyond the end of its search ({k_top:.3g}): at yields far "
+                    "below the peak the slide depends on the impulse alone, so these shots "
+                    "determine only k^2 / threshold, not k")
     if has_p and out.threshold_low == 0.0:
         said.append(f"the shots allow {'D_c' if name == 'newmark' else 'J_c'} -> 0, where "
                     "this criterion is the peak's")

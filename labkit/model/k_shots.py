@@ -101,7 +101,7 @@ def shot_likelihood_k(alpha_peak_mps2, theta_deg, collapse, theta_m_deg,
 
     L(k) = int int L(k, s, theta_m) pi(s) pi(theta_m) ds dtheta_m, with
 
-    - pi(s) uniform on (0, s_max], s_max = the largest |margin| m(theta) among the shots
+    - pi(s) uniform on (0, s_max], s_max = the largest abs(margin) m(theta) among the shots
       [m/s2]: a scatter larger than the whole range of thresholds would make every outcome a
       coin flip, so the data allow no more (and s -> 0, which separated outcomes favour, is
       weighed by how little of (0, s_max] it occupies instead of being taken as the answer);

@@ -103,7 +103,7 @@ def plateau_consistency(measurements: pd.DataFrame, w_min: float = PAPER_PLATEAU
     Returns
     -------
     dict
-        ``chi2``, ``dof``, ``p``, ``max_dev_se`` (largest |m_i - m_w| / se_i), ``W_max_dev``,
+        ``chi2``, ``dof``, ``p``, ``max_dev_se`` (largest abs(m_i - m_w) / se_i), ``W_max_dev``,
         ``n_W_tested``, ``n_W_single``, ``n_W_no_spread`` (repeated but all equal: no standard
         error), ``consistent`` (p >= :data:`PLATEAU_P_WARN`; True when there is nothing to
         test).
