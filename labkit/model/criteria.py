@@ -320,6 +320,52 @@ def _demand(name, k, p, peak, arias, nm, imp, mu):
     return k * f * peak
 
 
+def _profile_ends(nll, x_ml, f_ml, index, limits, cut, step0=0.02, max_steps=120):
+    """Ends of the likelihood-ratio set along parameter ``index`` of ``nll`` (a negative
+    log-likelihood of a log-scale parameter vector): from the maximum ``x_ml`` (value
+    ``f_ml``) step outward, the other parameters re-maximised from the previous step's
+    solution (Nelder-Mead), growing the step while far below the cut, until nll - f_ml
+    exceeds ``cut``; the crossing refined by bisection. Returns (low, high) in the parameter's
+    log scale, None at an end where ``limits`` were reached first."""
+    others = [i for i in range(len(x_ml)) if i != index]
+
+    def at(v, start):
+        def g(z):
+            xx = np.array(x_ml, float)
+            xx[others] = z
+            xx[index] = v
+            return nll(xx)
+        r = optimize.minimize(g, start, method="Nelder-Mead",
+                              options={"xatol": 1e-7, "fatol": 1e-9, "maxiter": 6000})
+        return float(r.fun), r.x
+
+    ends = []
+    for sgn in (-1.0, 1.0):
+        v0, z0 = float(x_ml[index]), np.asarray(x_ml, float)[others]
+        step, end = step0, None
+        for _ in range(max_steps):
+            v = v0 + sgn * step
+            if not limits[0] <= v <= limits[1]:
+                break
+            f, z = at(v, z0)
+            if f - f_ml > cut:  # crossed: bisect between v0 (inside) and v (outside)
+                a, b = v0, v
+                for _ in range(6):
+                    mid = 0.5 * (a + b)
+                    fm, zm = at(mid, z0)
+                    if fm - f_ml > cut:
+                        b = mid
+                    else:
+                        a, z0 = mid, zm
+                end = 0.5 * (a + b)
+                break
+            v0, z0 = v, z
+            if f - f_ml < 0.25 * cut:
+                step = min(step * 1.6, 0.7)
+        ends.append(end)
+    return ends[0], ends[1]
+
+
 @dataclass
 class CriterionFit:
     """One criterion fitted to the labelled shots (see the module docstring).
@@ -493,20 +539,9 @@ def fit_criterion(name: str, features, theta_deg, collapse, theta_m_deg,
         # truth (measured: benchmarks/criteria_coverage.py), so k's interval is the
         # likelihood-ratio set of the profile likelihood (s, the threshold and theta_m, with
         # its Gaussian term, maximised; Wilks: -2 log ratio <= chi2_1 at the level), a bound
-        # where it reaches the grid's end
+        # where it reaches the end of the search
+        # (the grid here only finds where the maximum lies; the set is traced below)
         kk, pp, sg, logl, _ = grid_mass(math.log(k_top * 1e-3), math.log(k_top), nk, np_, ns)
-        top = float(logl.max())
-        lik = np.exp((logl + np.log(w_t)[None, None, None, :]).max(axis=(2, 3)) - top)
-        cut = math.exp(-0.5 * stats.chi2.ppf(level, 1))
-
-        def lr_set(x, prof):
-            inside = np.flatnonzero(prof >= prof.max() * cut)
-            lo = 0.0 if inside[0] == 0 else float(x[inside[0]])
-            hi = math.inf if inside[-1] == len(x) - 1 else float(x[inside[-1]])
-            return lo, hi
-
-        out.k_low, out.k_high = lr_set(kk, lik.max(axis=1))
-        out.threshold_low, out.threshold_high = lr_set(pp, lik.max(axis=0))
         profiled = True
         out.interval_method = ("likelihood-ratio set of the profile likelihood (s, the "
                                "threshold and theta_m maximised); k searched in "
@@ -567,10 +602,21 @@ def fit_criterion(name: str, features, theta_deg, collapse, theta_m_deg,
     out.theta_m_deg = float(np.mean(tm0 + dz * theta_m_err_deg)) if use_err else float(np.mean(tm))
     out.loglik = -float(best.fun)
     out.aic = 2.0 * npar - 2.0 * out.loglik
-    if profiled:  # the maximum lies between grid points: the set holds it
-        out.k_low, out.k_high = min(out.k_low, out.k), max(out.k_high, out.k)
-        out.threshold_low = min(out.threshold_low, out.threshold)
-        out.threshold_high = max(out.threshold_high, out.threshold)
+    if profiled:
+        # the set's ends from the profile itself, each parameter stepped out from the
+        # maximum with the others re-maximised (the grid's coarse steps in the threshold
+        # lose the narrow ridge of a large campaign: its set shrank onto the maximum's grid
+        # cell and held the true k in 5 % of 240-shot campaigns)
+        cut_nll = 0.5 * stats.chi2.ppf(level, 1)
+        xb = np.clip(best.x, lo_b, hi_b)
+        lims_k = (math.log(k_top * 1e-3), math.log(k_top))
+        lims_p = (math.log(p_lo), math.log(p_top))
+        ends_k = _profile_ends(nll, xb, float(best.fun), 0, lims_k, cut_nll)
+        ends_p = _profile_ends(nll, xb, float(best.fun), 2, lims_p, cut_nll)
+        out.k_low = 0.0 if ends_k[0] is None else math.exp(ends_k[0])
+        out.k_high = math.inf if ends_k[1] is None else math.exp(ends_k[1])
+        out.threshold_low = 0.0 if ends_p[0] is None else math.exp(ends_p[0])
+        out.threshold_high = math.inf if ends_p[1] is None else math.exp(ends_p[1])
     pred = _demand(name, out.k, pv, peak, arias, nm, imp, mu) > m
     out.misclassified = [ids[i] for i in np.flatnonzero(pred != y)]
     said = []
