@@ -172,15 +172,58 @@ def test_preset_validation(tmp_path):
     assert load_preset("paper")[1]["impacts_per_speed"] == 10
 
 
-def test_dem_fit_cli_refits_the_same_law(small_run, tmp_path):
+def test_dem_fit_solves_the_documented_least_squares_problem(small_run, tmp_path):
+    """``dem fit`` against an independent solution of the problem dem/fit.py documents
+    (numpy's weighted polyfit for the two power laws in log space, scipy's curve_fit for the
+    Gaussian at each depth, instead of lmfit), on the run's own ensemble profiles: the same
+    four parameters to the optimisers' tolerance."""
+    from scipy.optimize import curve_fit
+
     from dem.cli import main
+    from dem.fit import ensemble_profiles, load_impacts
 
     out, _, _ = small_run
     target = tmp_path / "refit.json"
     assert main(["fit", str(out), "--out", str(target)]) == 0
-    a = json.loads(target.read_text())["parameters"]
-    b = json.loads((out / "attenuation.json").read_text())["parameters"]
-    assert a == b
+    doc = json.loads(target.read_text())
+    par = {k: v["value"] if isinstance(v, dict) else v for k, v in doc["parameters"].items()}
+    lo, hi = doc["fit_ranges"]["z_tilde"]
+    r_max = doc["fit_ranges"]["r_tilde_max"]
+    with np.load(out / "bed.npz") as z:
+        d = json.loads(str(z["scene_toml"]))["particles"]["diameter_m"]
+    # the projectile is one grain's size (dem.reproduce.refit: diameter d for both)
+    prof = ensemble_profiles(load_impacts(out), d, d)[doc["fit_speed_mps"]]
+
+    def power_law(z, y, e):
+        m = (z > lo) & (z < hi) & np.isfinite(y) & (y > 0)
+        w = y[m] / e[m] if np.all(np.isfinite(e[m]) & (e[m] > 0)) else np.ones(m.sum())
+        slope, icpt = np.polyfit(np.log(z[m]), np.log(y[m]), 1, w=w)
+        return math.exp(icpt), -slope
+
+    a0, g1 = power_law(prof.z_tilde, prof.mean[0], prof.sem[0])
+    zs, betas, berrs = [], [], []
+    for k, z in enumerate(prof.z_tilde):
+        y, e = prof.mean[:, k], prof.sem[:, k]
+        m = (prof.r_tilde <= r_max) & np.isfinite(y) & (y > 0)
+        if m.sum() < 3:
+            continue
+        sig = e[m] if np.all(np.isfinite(e[m]) & (e[m] > 0)) else None
+        slope, icpt = np.polyfit(prof.r_tilde[m] ** 2, np.log(y[m]), 1)
+        (_, b), cov = curve_fit(lambda r, A, b: A * np.exp(-b * r**2), prof.r_tilde[m], y[m],
+                                p0=(math.exp(icpt), max(-slope, 1e-6)), sigma=sig,
+                                bounds=([0, 0], [np.inf, np.inf]), xtol=1e-14, ftol=1e-14)
+        zs.append(z)
+        betas.append(b)
+        berrs.append(math.sqrt(cov[1, 1]))  # (scaled by the residuals, as lmfit's)
+    # beta's power law weighted by the errors of beta (dem/fit.py's docstring)
+    b0, g2 = power_law(np.array(zs), np.array(betas), np.array(berrs))
+    # the axis law is one linear least-squares problem: 1e-6. The betas come from nonlinear
+    # fits that lmfit (leastsq, ftol 1.5e-8) stops earlier than curve_fit here, and their
+    # errors weigh the beta law: measured 8e-6 relative on beta0, 4.5e-6 absolute on gamma2
+    # (= 0.023 +/- 1.5 on this smoke-test bed: 3e-6 of its own error)
+    for name, ref, rel, ab in (("alpha0", a0, 1e-6, 0), ("gamma1", g1, 1e-6, 0),
+                               ("beta0", b0, 1e-4, 0), ("gamma2", g2, 0, 2e-5)):
+        assert par[name] == pytest.approx(ref, rel=rel, abs=ab), name
 
 
 # ------------------------------------------------------------ validity, several beds (issue 13)
