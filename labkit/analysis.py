@@ -101,6 +101,10 @@ class Analysis:
     theta_m_mode: str = "plateau"
     #: run_id -> why the block model cannot explain the shot (left out of the k fit)
     excluded: dict = field(default_factory=dict)
+    #: the reduced shots less those the run sheet excludes: every diagram and fit uses these
+    shots: pd.DataFrame | None = None
+    #: run_id -> the run sheet's reason for excluding the shot
+    sheet_excluded: dict = field(default_factory=dict)
 
 
 def _in_range(df: pd.DataFrame, w_range) -> pd.Series:
@@ -166,7 +170,20 @@ def analyse_ingest(ing: IngestResult, *, law: AttenuationLaw | None = None,
               grain_err_m=setup.grain_diameter_err_m)
     k_lin = k_from_attenuation(law, method="linear", **kw)
     k_mc = k_from_attenuation(law, method="montecarlo", n_draws=n_draws, seed=seed, **kw)
-    shots = ing.shots
+    # shots the run sheet excludes, with its reason: on the page, out of every fit and count
+    by_sheet = (ing.shots["exclude"].fillna("").astype(str) != "") \
+        if "exclude" in ing.shots else pd.Series(False, index=ing.shots.index)
+    sheet_excluded = dict(zip(ing.shots.loc[by_sheet, "run_id"],
+                              ing.shots.loc[by_sheet, "exclude"], strict=True))
+    unread = ing.manifest[(ing.manifest["status"] == "excluded")
+                          & ~ing.manifest["run_id"].isin(list(sheet_excluded))]
+    if sheet_excluded or len(unread):
+        said = [f"{rid} ({why})" for rid, why in sheet_excluded.items()]
+        said += [f"{r.run_id} ({r.reason.split(' (its record')[0].removeprefix('excluded: ')})"
+                 for r in unread.itertuples()]
+        notes.append(f"{len(said)} shot(s) excluded by the run sheet's exclude column, left "
+                     "out of every diagram count and fit: " + "; ".join(said) + ".")
+    shots = ing.shots[~by_sheet.to_numpy()]
     inside = _in_range(shots, w_range)
     sel = shots[inside]
     n_out = int((~inside).sum())
@@ -233,7 +250,8 @@ def analyse_ingest(ing: IngestResult, *, law: AttenuationLaw | None = None,
                      "angle of repose instead of slipping as a block, so the block model and "
                      "theta_m(0) describe a different failure there (paper, Sec. 3).")
     return Analysis(ing, tm_tbl, plateau, conditions_table(shots), law, base, k_lin, k_mc,
-                    fit, tuple(w_range), usable, notes, theta_m_mode, excluded)
+                    fit, tuple(w_range), usable, notes, theta_m_mode, excluded, shots,
+                    sheet_excluded)
 
 
 def json_safe(x):

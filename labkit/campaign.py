@@ -39,7 +39,7 @@ SHOT_COLUMNS = ["run_id", "W", "theta_deg", "outcome", "waveform", "thickness_mm
                 "date", "notes", "alpha_peak_mps2", "t_peak_s", "onset_s", "baseline_mps2",
                 "noise_rms_mps2", "snr", "polarity", "flags", "first_pulse_mps2",
                 "opposite_peak_mps2", "late_excursion_mps2", "late_excursion_s", "sampling_rate_hz", "n_samples",
-                "format", "sha256"]
+                "format", "sha256", "exclude"]
 MANIFEST_COLUMNS = ["input", "kind", "run_id", "line", "status", "reason"]
 
 #: Batches with fewer shots are reduced in this process (starting workers costs ~0.1 s).
@@ -258,6 +258,11 @@ def _time_unit_hint(ratio: float, tr) -> str:
     return ""
 
 
+def _text(v) -> str:
+    """A run-sheet cell as text: '' where it is empty (None or NaN)."""
+    return "" if v is None or (isinstance(v, float) and v != v) else str(v).strip()
+
+
 def _reduce_one(task):
     """Read, check and reduce one run-sheet row: (shot row or None, manifest row)."""
     root, run, setup, params, roots = task
@@ -273,6 +278,14 @@ def _reduce_one(task):
         else:
             msg = f"{rel}: {exc}"
         msg = f"{RUNS_FILE} line {run['line']} (run_id {run['run_id']!r}): {msg}"
+        why = _text(run.get("exclude"))
+        if why:  # excluded by the run sheet anyway: said, not rejected
+            return None, _manifest_row(rel, "waveform", "excluded",
+                                       f"excluded: {why} (its record could not be reduced "
+                                       f"either: {msg})", run["run_id"], run["line"]), None
+        if "non-finite" in msg:
+            msg += (f"; repair those rows of the file, or give the shot a reason in "
+                    f"{RUNS_FILE}'s exclude column to leave it out with the reason recorded")
         return None, _manifest_row(rel, "waveform", "rejected", msg, run["run_id"],
                                    run["line"]), None
     th = run.get("thickness_mm")
@@ -296,13 +309,18 @@ def _reduce_one(task):
         "sampling_rate_hz": tr.stats.sampling_rate,
         "n_samples": tr.stats.npts, "format": tr.stats.labkit.format,
         "sha256": sha256_file(path),
+        "exclude": _text(run.get("exclude")),
     }
     pulse = res.extra.pop("pulse_mps2", None)
     feats = (pulse_features(pulse, tr.stats.sampling_rate, setup.gravity_mps2)
              if pulse is not None and len(pulse) else None)
-    mrow = _manifest_row(rel, "waveform", "accepted",
-                         ("flags: " + ", ".join(res.flags)) if res.flags else "",
-                         run["run_id"], run["line"])
+    if row["exclude"]:
+        mrow = _manifest_row(rel, "waveform", "excluded", f"excluded: {row['exclude']}",
+                             run["run_id"], run["line"])
+    else:
+        mrow = _manifest_row(rel, "waveform", "accepted",
+                             ("flags: " + ", ".join(res.flags)) if res.flags else "",
+                             run["run_id"], run["line"])
     return row, mrow, feats
 
 

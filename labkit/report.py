@@ -185,6 +185,28 @@ figcaption{font-size:.85em;color:#444} .warn{background:#fff6e0;border-left:4px 
 """
 
 
+def _sheet_exclusions(manifest: pd.DataFrame) -> str:
+    """The shots the run sheet's exclude column leaves out, with its reasons."""
+    ex = manifest[manifest["status"] == "excluded"]
+    if not len(ex):
+        return ""
+    return ("<h3>Excluded by the run sheet</h3><p>Shots whose runs.csv row gives a reason in "
+            "its <code>exclude</code> column: listed here and in manifest.csv, left out of "
+            "every diagram count and fit.</p>"
+            + _table(ex[["run_id", "line", "input", "reason"]]))
+
+
+def _in_fit(run_id, used, a: Analysis) -> str:
+    """The shot table's 'in the k fit' cell: yes, or no with the reason."""
+    if run_id in used:
+        return "yes"
+    if run_id in a.sheet_excluded:
+        return html.escape(f"no: excluded: {a.sheet_excluded[run_id]}")
+    if run_id in a.excluded:
+        return html.escape("no: " + a.excluded[run_id])
+    return "no"
+
+
 def write_report(a: Analysis, out_dir, *, title: str | None = None, command: str = "") -> dict:
     """Write the report of an analysis into ``out_dir``; return the paths written."""
     out = Path(out_dir)
@@ -195,8 +217,9 @@ def write_report(a: Analysis, out_dir, *, title: str | None = None, command: str
     paths = {}
     # figures
     f1 = save_figure(theta_w_diagram(a.conditions, a.theta_m_tbl), out / "phase_theta_W")
-    plateau_shots = ing.shots[(ing.shots["W"] >= a.w_range[0] - 1e-12)
-                              & (ing.shots["W"] <= a.w_range[1] + 1e-12)]
+    kept = a.shots if a.shots is not None else ing.shots  # (less the run sheet's exclusions)
+    plateau_shots = kept[(kept["W"] >= a.w_range[0] - 1e-12)
+                         & (kept["W"] <= a.w_range[1] + 1e-12)]
     f2 = save_figure(alpha_theta_diagram(plateau_shots, a.plateau["mean_deg"], k_att=a.k_linear,
                                          k_shots=a.shot_fit, g=g, w_range=a.w_range),
                      out / "phase_alpha_theta")
@@ -287,7 +310,7 @@ def write_report(a: Analysis, out_dir, *, title: str | None = None, command: str
         f"<td>{readable(r.alpha_peak_mps2)}</td>"
         f"<td>{html.escape(str(r.outcome))}</td><td>{readable(r.snr)}</td>"
         f"<td>{html.escape(str(r.flags or ''))}</td>"
-        f"<td>{'yes' if r.run_id in used else html.escape('no: ' + a.excluded[r.run_id]) if r.run_id in a.excluded else 'no'}</td></tr>"
+        f"<td>{_in_fit(r.run_id, used, a)}</td></tr>"
         for r in ing.shots.itertuples())
     tm_rule = ("plateau mean (a nuisance parameter constrained by its standard error)"
                if a.theta_m_mode == "plateau" else
@@ -389,6 +412,7 @@ flags).</p>
 {shot_table}
 <h2>Rejected inputs</h2>
 {_table(rejected) if len(rejected) else "<p class='ok'>None: every input was accepted.</p>"}
+{_sheet_exclusions(ing.manifest)}
 <h2>Flagged shots</h2>
 <ul>{flag_rows}</ul>
 {_table(flagged[["run_id", "waveform", "flags", "snr", "alpha_peak_mps2", "first_pulse_mps2", "late_excursion_mps2"]]) if len(flagged) else "<p>None.</p>"}
