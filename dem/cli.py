@@ -52,6 +52,12 @@ def _parser():
     cr.add_argument("--out", type=Path, required=True)
     cr.add_argument("--labkit", type=Path, default=None,
                     help="folder of `labkit report CAMPAIGN` (its k.json)")
+    e = sub.add_parser("export", help="write a run's stage checkpoints and snapshots in "
+                       "files OVITO and ParaView open (extended XYZ, LAMMPS dump, VTU)")
+    e.add_argument("run_dir", type=Path, help="a folder written by 'dem run'")
+    e.add_argument("--format", required=True, choices=["extxyz", "lammps-dump", "vtu"])
+    e.add_argument("--out", type=Path, required=True)
+    e.add_argument("--stage", type=int, default=None, help="only this stage's frames")
     f = sub.add_parser("fit", help="refit the stored impacts of a run folder")
     f.add_argument("run_dir", type=Path)
     f.add_argument("--out", type=Path, required=True, help="attenuation.json to write")
@@ -208,6 +214,12 @@ def main(argv=None) -> int:
             from .campaign_report import write_campaign_report
 
             print(f"report: {write_campaign_report(a.campaign, a.out, a.labkit)}")
+            return 0
+        if a.cmd == "export":
+            from .export import export_run
+
+            paths = export_run(a.run_dir, a.out, a.format, a.stage)
+            print(f"dem export: {len(paths)} file(s) ({a.format}) in {a.out}")
             return 0
         if a.cmd == "fit":
             from .reproduce import refit
