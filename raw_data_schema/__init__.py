@@ -142,8 +142,16 @@ def validate_table(header: list[str], rows: list[list[str]], name: str, path: st
                                  f"expected columns {list(fields)}"))
     unknown = [c for c in clean_header if c not in fields]
     if unknown:
+        import difflib
+
+        # a misspelt column: the nearest allowed name (missing, or not in the header)
+        free = [f for f in fields if f not in clean_header]
+        hints = [f"'{c}' -> did you mean '{m[0]}'?" for c in unknown
+                 if (m := difflib.get_close_matches(c, free, n=1, cutoff=0.6))]
         table_v.append(Violation(path, first_data_line - 1, None,
-                                 f"unknown column(s) {unknown}; allowed columns are {list(fields)}"))
+                                 f"unknown column(s) {unknown}"
+                                 + (f" ({'; '.join(hints)})" if hints else "")
+                                 + f"; allowed columns are {list(fields)}"))
     dup_cols = sorted({c for c in clean_header if clean_header.count(c) > 1})
     if dup_cols:
         table_v.append(Violation(path, first_data_line - 1, None, f"repeated column(s) {dup_cols}"))

@@ -51,6 +51,15 @@ def test_unknown_and_missing_columns():
     _, _, tv = validate_table(["run_id", "W", "colour"], [["a", "0", "red"]], "runs", "r.csv")
     text = " ".join(v.message for v in tv)
     assert "missing required column(s)" in text and "unknown column(s) ['colour']" in text
+    assert "did you mean" not in text  # nothing allowed is close to 'colour'
+
+
+def test_a_misspelt_column_gets_a_did_you_mean():
+    header = ["run_id", "W", "theta_dg", "outcome", "waveform"]
+    _, _, tv = validate_table(header, [["a", "0", "10", "crater", "w.csv"]], "runs", "r.csv")
+    text = " ".join(v.message for v in tv)
+    assert "missing required column(s) ['theta_deg']" in text
+    assert "unknown column(s) ['theta_dg'] ('theta_dg' -> did you mean 'theta_deg'?)" in text
 
 
 @pytest.mark.slow
