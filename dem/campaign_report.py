@@ -95,17 +95,17 @@ def _fig_theta(summary, tilts, out: Path) -> Path:
     col = _colours([m["W"] for m, _ in tilts])
     for m, _ in tilts:
         if m["slipped"]:
-            ax.plot(100 * m["W"], m["theta_slip_deg"], "o", color=col[m["W"]], ms=6)
+            ax.plot(m["W"], m["theta_slip_deg"], "o", color=col[m["W"]], ms=6)
     for r in summary.get("rate_check", []):
         if r["theta_slip_deg"] is not None:
-            ax.plot(100 * r["W"], r["theta_slip_deg"], "o", mfc="none", mec="k", ms=9)
+            ax.plot(r["W"], r["theta_slip_deg"], "o", mfc="none", mec="k", ms=9)
     ax.plot([], [], "o", color="grey", label="DEM tilt test, one layer each (10 deg/s)")
     ax.plot([], [], "o", mfc="none", mec="k", label="same layer at the rate check's rate")
     lo, hi = PAPER_THETA_M["plateau_W"]
-    ax.hlines(PAPER_THETA_M["plateau_deg"], 100 * lo, 100 * hi, colors="C3",
+    ax.hlines(PAPER_THETA_M["plateau_deg"], lo, hi, colors="C3",
               label="paper: plateau mean 68.4 deg")
     ax.plot(0, PAPER_THETA_M["dry_deg"], "s", color="C3", label="paper: dry, ~25 deg")
-    ax.set(xlabel="water content W [%]", ylabel=r"$\theta_m$ [deg]", ylim=(0, 90))
+    ax.set(xlabel="water content W [-]", ylabel=r"$\theta_m$ [deg]", ylim=(0, 90))
     ax.legend(fontsize=7, loc="lower right")
     return _save(fig, out / "theta_m_W")
 
@@ -202,7 +202,7 @@ def _fig_outcome_map(impacts, controls, slip_of, k_law: float, out: Path,
             ax.axhline(tm - c["theta_deg"], color="C3" if c["outcome"] == "collapse" else "0.6",
                        ls=":", lw=1)
         ax.axvline(1.0, color="k", lw=0.8)
-        ax.set(xscale="log", title=f"W = {100 * W:g} %", xlabel=r"$k_{law}\,\alpha_{peak} / a_c$")
+        ax.set(xscale="log", title=f"W = {W:g}", xlabel=r"$k_{law}\,\alpha_{peak} / a_c$")
         ax.title.set_fontsize(9)
     axes[0, 0].set_ylabel("distance below the layer's slip angle [deg]")
     outcome_legend(axes[0, -1], f"block model, k = {k_law:.3g} (law)")
@@ -232,7 +232,7 @@ def _fig_profiles(profiles, out: Path) -> Path | None:
             u = np.asarray(p["displacement_d"]) / (p["top_d"] or 1.0)
             ax.plot(u, p["heights_d"], "-o", ms=3, lw=1, label=f"seed {p['seed']}")
         ax.axvline(0.5, color="0.7", ls=":", lw=0.8)
-        ax.set(title=f"W = {100 * W:g} %", xlabel="displacement / top's [-]")
+        ax.set(title=f"W = {W:g}", xlabel="displacement / top's [-]")
         ax.set_xlim(left=-0.1)
         ax.title.set_fontsize(9)
         ax.legend(fontsize=6, loc="lower right")

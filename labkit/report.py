@@ -152,9 +152,24 @@ def readable(x) -> str:
     return f"{x:.3g}"
 
 
+#: Column headers on the page, in words with their units (the CSV files keep the names).
+HEADERS = {
+    "W": "W (water content) [-]", "theta_m_mean_deg": "theta_m, mean [deg]",
+    "theta_m_std_deg": "theta_m, sd [deg]", "theta_m_sem_deg": "theta_m, standard error [deg]",
+    "n": "measurements", "input": "input", "share_of_variance": "share of var(k)",
+    "dk_dx": "dk/dx (per unit of the input, SI)", "k_err": "k error (1 sd)",
+    "k_low": "k, interval low", "k_high": "k, interval high", "theta_deg": "theta [deg]",
+    "n_shots": "shots", "n_collapse": "collapses", "snr": "SNR",
+    "alpha_peak_mps2": "alpha_peak [m/s2]", "first_pulse_mps2": "first pulse's peak [m/s2]",
+    "late_excursion_mps2": "late excursion [m/s2]", "run_id": "run_id", "waveform": "waveform",
+    "flags": "flags", "line": "line of runs.csv", "status": "status", "reason": "reason",
+    "kind": "kind", "file": "file", "sha256": "SHA-256",
+}
+
+
 def _table(df: pd.DataFrame) -> str:
-    return df.to_html(index=False, escape=True, border=0, classes="t",
-                      float_format=readable, na_rep="")
+    return df.rename(columns=HEADERS).to_html(index=False, escape=True, border=0, classes="t",
+                                              float_format=readable, na_rep="")
 
 
 def _rate(hz: float) -> str:
