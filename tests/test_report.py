@@ -73,6 +73,44 @@ def test_report_renders_in_headless_chromium(report, tmp_path):
     assert len(im.convert("RGB").getcolors(maxcolors=1 << 20) or []) > 100
 
 
+#: The committed pages a reader opens first (issue 25, item 4): the example, the simulated
+#: campaign's two pages and the depth study's.
+COMMITTED_PAGES = ["reports/example/index.html", "reports/dem_wet/index.html",
+                   "reports/dem_wet/labkit/index.html", "reports/dem_depth/index.html",
+                   "reports/dem_depth/depth_6d/index.html"]
+
+
+@pytest.mark.parametrize("page", ["the test report"] + COMMITTED_PAGES)
+def test_pages_load_every_image_and_fit_a_laptop_window(page, report):
+    """In headless Chromium at 1024 px: every image loads and nothing is wider than the
+    window (a table or figure that makes the reader scroll sideways). Without Chromium this
+    is a skip with the reason, never a pass."""
+    if shutil.which("chromium") is None:
+        pytest.skip("chromium is not installed (apt-get install chromium)")
+    sys.path.insert(0, str(ROOT / "scripts"))
+    from render_report import probe
+
+    path = report[1]["index.html"] if page == "the test report" else ROOT / page
+    got = probe(Path(path), width=1024)
+    assert got["broken_images"] == [], got
+    assert got["images"] >= 2
+    assert got["scroll_width"] <= got["window_width"], got
+
+
+def test_the_probe_sees_a_broken_image_and_a_wide_page(tmp_path):
+    """The check above can fail: a page with a missing image and a 3000 px block."""
+    if shutil.which("chromium") is None:
+        pytest.skip("chromium is not installed (apt-get install chromium)")
+    sys.path.insert(0, str(ROOT / "scripts"))
+    from render_report import probe
+
+    bad = tmp_path / "bad.html"
+    bad.write_text("<html><head></head><body><img src='missing.png' alt='gone'>"
+                   "<div style='width:3000px'>wide</div></body></html>")
+    got = probe(bad, width=1024)
+    assert got["broken_images"] == ["gone"] and got["scroll_width"] > 1024
+
+
 def test_lint_is_clean():
     ruff = shutil.which("ruff") or str(Path(sys.executable).parent / "ruff")
     if not Path(ruff).exists():
