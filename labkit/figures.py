@@ -85,7 +85,8 @@ def theta_w_diagram(conditions: pd.DataFrame, theta_m_tbl: pd.DataFrame, ax=None
         span = max(xs) - min(xs) or max(abs(max(xs)), 1e-3)
         ax.set_xlim(min(xs) - 0.05 * span, max(xs) + 0.05 * span)
     ax.set_title(r"Outcomes in $\theta$-W space (marker size: shots per condition)")
-    ax.legend(loc="lower right", fontsize=8)
+    # outside the axes: never over a condition's marker
+    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8)
     ax.grid(alpha=0.3)
     return fig
 
@@ -124,12 +125,12 @@ def _alpha_theta_panel(ax, shots, theta_m_deg, k_att, k_shots, g, th_range, amax
                         "not a fit)")
     ax.axvline(theta_m_deg, color="k", ls="--", lw=1, label=rf"$\theta_m$ = {theta_m_deg:.1f} deg")
     ax.set_xlim(*th_range)
-    ax.set_ylim(0, amax)
+    ax.set_ylim(-0.025 * amax, amax)  # (a shot at alpha ~ 0 is not cut by the axis)
     ax.set_xlabel(r"inclination $\theta$ [deg]")
     ax.set_ylabel(r"$\alpha_{peak}$ [m/s$^2$]")
     ax.grid(alpha=0.3)
-    if legend:
-        ax.legend(loc="upper left", fontsize=7)
+    if legend:  # below the axes: never over a shot's marker
+        ax.legend(loc="upper left", bbox_to_anchor=(0.0, -0.14), ncol=2, fontsize=7)
 
 
 def alpha_theta_diagram(shots: pd.DataFrame, theta_m_deg: float, *, k_att=None, k_shots=None,
@@ -307,7 +308,8 @@ def criteria_figure(shots: pd.DataFrame, slides_m, theta_m_deg: float, k_peak: f
     if np.isfinite(k_peak) and k_peak > 0:
         ax1.plot(grid, collapse_margin(grid, theta_m_deg, g) / k_peak, "k-", lw=1,
                  label=f"peak boundary, k = {k_peak:.3g}")
-    ax1.set_ylim(0, max(float(a.max()) * 1.15 if a.size else 1.0, 1e-3))
+    top = max(float(a.max()) * 1.15 if a.size else 1.0, 1e-3)
+    ax1.set_ylim(-0.025 * top, top)  # (a shot at alpha ~ 0 is not cut by the axis)
     ax1.set_xlabel(r"$\theta$ [deg]")
     ax1.set_ylabel(r"$\alpha_{peak}$ [m/s$^2$]")
     ax1.set_title("peak criterion (the paper's)", fontsize=9)

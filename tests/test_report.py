@@ -189,3 +189,52 @@ def test_a_plateau_without_spread_is_said_so(synth_campaign, tmp_path):
     html = paths["index.html"].read_text()
     assert "repeated measurements that are all equal" in html
     assert "fewer than two water contents" not in html
+
+
+def _markers_under_legends(fig):
+    """Markers (scatter points, marked lines) whose centre lies inside their axes' legend."""
+    from matplotlib.collections import PathCollection
+
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    hits = []
+    for ax in fig.axes:
+        leg = ax.get_legend()
+        if leg is None:
+            continue
+        box = leg.get_window_extent(renderer)
+        pts = [c.get_offset_transform().transform(c.get_offsets()) for c in ax.collections
+               if isinstance(c, PathCollection) and len(c.get_offsets())]
+        pts += [ln.get_transform().transform(np.column_stack([ln.get_xdata(),
+                                                              ln.get_ydata()]).astype(float))
+                for ln in ax.lines
+                if ln.get_marker() not in (None, "None", "", " ") and len(ln.get_xdata())]
+        for p in pts:
+            n = int(((p[:, 0] >= box.x0) & (p[:, 0] <= box.x1) & (p[:, 1] >= box.y0)
+                     & (p[:, 1] <= box.y1)).sum())
+            if n:
+                hits.append((ax.get_title(), n))
+    return hits
+
+
+def test_no_legend_over_a_marker(report):
+    """Issue 25, item 4: the phase diagrams' and the criteria figure's legends lie where no
+    marker is (outside the axes). The check fails on a legend placed over the points."""
+    import matplotlib.pyplot as plt
+
+    from labkit.figures import alpha_theta_diagram, theta_w_diagram
+
+    an = report[0]
+    sh = an.shots[(an.shots["W"] >= an.w_range[0]) & (an.shots["W"] <= an.w_range[1])]
+    figs = [theta_w_diagram(an.conditions, an.theta_m_tbl),
+            alpha_theta_diagram(sh, an.plateau["mean_deg"], k_att=an.k_linear,
+                                k_shots=an.shot_fit, g=9.80665, w_range=an.w_range)]
+    for fig in figs:
+        assert _markers_under_legends(fig) == []
+    # the check itself: a legend put in the middle of a cloud of points is found
+    fig, ax = plt.subplots()
+    ax.scatter(np.random.default_rng(0).uniform(0, 1, 500), np.random.default_rng(1)
+               .uniform(0, 1, 500), label="points")
+    ax.legend(loc="center")
+    assert _markers_under_legends(fig)
+    plt.close("all")
