@@ -20,6 +20,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.collections import EllipseCollection  # noqa: E402
 from scipy.constants import g as STANDARD_GRAVITY_MPS2  # noqa: E402
 
 from labkit.model import collapse_margin  # noqa: E402
@@ -76,6 +77,11 @@ def _tilts(campaign: Path):
         meta = json.loads(p.read_text())
         with np.load(p.with_suffix(".npz")) as z:
             arrays = {k: z[k] for k in z.files if k != "meta"}
+        lay = p.parent / "layer.npz"  # the layer's radii, in the tilt arrays' order (by id)
+        if lay.exists():
+            with np.load(lay) as z:
+                if len(z["r"]) == len(arrays["x_end"]):
+                    arrays["r"] = z["r"][np.argsort(z["ids"])]
         out.append((meta, arrays))
     return out
 
@@ -133,14 +139,26 @@ def _fig_side(tilts, out: Path) -> Path | None:
     if not first:
         return None
     n = len(first)
-    fig, axes = plt.subplots(n, 1, figsize=(8, 1.9 * n), squeeze=False)
+    fig, axes = plt.subplots(n, 1, figsize=(8, 2.1 * n), squeeze=False, constrained_layout=True)
     for ax, (W, (m, a)) in zip(axes[:, 0], sorted(first.items()), strict=True):
         d = m["spec"]["grain_d_m"]
         mv = a["kind"] != FIXED  # the glued beads in grey
         disp = (a["x_end"][:, 0] - a["x_start"][:, 0]) / d
-        ax.scatter(a["x_end"][~mv, 0] / d, a["x_end"][~mv, 2] / d, s=2, c="0.75")
-        sc = ax.scatter(a["x_end"][mv, 0] / d, a["x_end"][mv, 2] / d, s=4, c=disp[mv],
-                        cmap="magma", vmin=0, vmax=max(1.0, float(np.quantile(disp[mv], 0.98))))
+        # grains to scale: circles of each grain's diameter in the x-z projection (the
+        # layer's depth along y overlaps them), where the radii are known; else the mean
+        rad = a["r"] / d if "r" in a else np.full(len(mv), 0.5)
+        xz = a["x_end"][:, [0, 2]] / d
+        vmax = max(1.0, float(np.quantile(disp[mv], 0.98)))
+        for sel, kw in ((~mv, dict(facecolors="0.8", edgecolors="none")),
+                        (mv, dict(array=disp[mv], cmap="magma", edgecolors="none"))):
+            ec = EllipseCollection(2 * rad[sel], 2 * rad[sel], np.zeros(sel.sum()), units="xy",
+                                   offsets=xz[sel], offset_transform=ax.transData, **kw)
+            if "array" in kw:
+                ec.set_clim(0, vmax)
+                sc = ec
+            ax.add_collection(ec)
+        ax.set_xlim(xz[:, 0].min() - 1, xz[:, 0].max() + 1)
+        ax.set_ylim(xz[:, 1].min() - 1, xz[:, 1].max() + 1)
         ax.set_aspect("equal")
         ax.set_title(f"W = {W:g}: at the slip, {m['theta_slip_deg']:.1f} deg ({m['mode']})",
                      fontsize=8)
@@ -643,8 +661,10 @@ def write_campaign_report(campaign_dir, report_dir, labkit_report=None) -> Path:
     f = _fig_side(tilts, out)
     if f:
         figs.append((f, "Side views at the slip (first layer of each W), in the layer's frame (x "
-                         "along the slope; gravity turns in the simulation), grains coloured by "
-                         "their downslope displacement since the tilt's start; glued beads grey."))
+                         "along the slope; gravity turns in the simulation), at equal aspect "
+                         "with every grain drawn to scale (its diameter, projected on x-z), "
+                         "coloured by its downslope displacement since the tilt's start; glued "
+                         "beads grey."))
     f = _fig_profiles(profiles, out)
     if f:
         figs.append((f, "Where each layer failed: its grains' mean downslope displacement at "

@@ -131,7 +131,14 @@ def write_dem_report(run_dir, report_dir, summary: dict) -> Path:
     imgs = "".join(
         f"<figure><img src='data:image/png;base64,{base64.b64encode(f.read_bytes()).decode()}'>"
         f"<figcaption>{html.escape(c)}</figcaption></figure>" for f, c in (
-            (figs["fig3a"], "Fig. 3a: peak acceleration on the axis against depth, both speeds"),
+            (figs["fig3a"], "Fig. 3a: peak acceleration on the axis against depth, both "
+                            "speeds. Its absolute level, alpha0, need not match the paper's: "
+                            "a contact's peak acceleration goes as V sqrt(k_n / m*) for a "
+                            "linear spring k_n (the overlap's scale V sqrt(m* / k_n) times "
+                            "k_n / m*), so the level moves with the square root of the "
+                            "stiffness chosen (here the preset's stiffness_Npm). "
+                            "k does not depend on it: alpha0 and gamma1 cancel in "
+                            "k = <alpha(r, Z)> / alpha(0, Z), which only beta0 and gamma2 set."),
             (figs["fig3b"], "Fig. 3b: radial profiles with Gaussian fits"),
             (figs["fig3c"], "Fig. 3c: the Gaussian coefficient beta against depth"),
             (figs["fig2b"], "Fig. 2b: acceleration on the axis against time")))
