@@ -87,7 +87,9 @@ def test_the_outcome_against_the_distance_below_the_slip_angle(record):
                                    edges=(2.5, 3.5))
         errors.append((rows[0]["misclassified by it"], rows[0]["misclassified ignoring the peak"]))
     assert errors == [(1, 1), (0, 1), (1, 2)]
-    assert re.search(r"2\.5-3\.5 deg: 4 of 29", (REC.parents[1] / "README.md").read_text())
+    # (the guide that reports it says so too)
+    guide = REC.parents[1] / "docs" / "guide" / "simulated_campaign.md"
+    assert re.search(r"2\.5-3\.5 deg: 4 of 29", guide.read_text())
 
 
 def test_the_record_reads_the_declared_downward_side(record):
