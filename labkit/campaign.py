@@ -314,6 +314,8 @@ def _reduce_one(task):
     pulse = res.extra.pop("pulse_mps2", None)
     feats = (pulse_features(pulse, tr.stats.sampling_rate, setup.gravity_mps2)
              if pulse is not None and len(pulse) else None)
+    if feats is not None:  # the peak criterion reads alpha_peak as the reduction picked it
+        feats.alpha_peak_mps2 = res.alpha_peak_mps2
     if row["exclude"]:
         mrow = _manifest_row(rel, "waveform", "excluded", f"excluded: {row['exclude']}",
                              run["run_id"], run["line"])

@@ -221,7 +221,10 @@ class PulseFeatures:
     """What the criteria need of one shot's record (the impact's side positive).
 
     ``newmark_m`` and ``impulse_mps``: the displacement (mu = 1) [m] and the impulse above
-    the level [m/s] at the levels ``LEVEL_FRACTIONS`` x ``peak_mps2``.
+    the level [m/s] at the levels ``LEVEL_FRACTIONS`` x ``peak_mps2`` (the largest sample).
+    ``alpha_peak_mps2``: the peak criterion's alpha_peak, between samples (a parabola through
+    the largest sample and its neighbours, as labkit.reduce refines it; the ingest puts the
+    reduction's own value here, so that the peak criterion reads what k from the shots does).
     """
 
     peak_mps2: float
@@ -229,6 +232,11 @@ class PulseFeatures:
     duration_s: float  # full width of the main lobe at half its peak [s]
     newmark_m: np.ndarray = field(repr=False)
     impulse_mps: np.ndarray = field(repr=False)
+    alpha_peak_mps2: float | None = None
+
+    @property
+    def alpha(self) -> float:
+        return self.peak_mps2 if self.alpha_peak_mps2 is None else self.alpha_peak_mps2
 
 
 def pulse_features(a_mps2, fs_hz: float, g: float = STANDARD_GRAVITY_MPS2) -> PulseFeatures:
@@ -263,7 +271,13 @@ def pulse_features(a_mps2, fs_hz: float, g: float = STANDARD_GRAVITY_MPS2) -> Pu
         width = 0.0
         nm = np.zeros_like(levels)
         imp = np.zeros_like(levels)
-    return PulseFeatures(peak, arias_intensity(a, dt, g), width, nm, imp)
+    alpha = peak
+    if 0 < i_pk < a.size - 1 and peak > 0:  # the vertex of the parabola through 3 samples
+        y0, y1, y2 = a[i_pk - 1], a[i_pk], a[i_pk + 1]
+        den = y0 - 2.0 * y1 + y2
+        if den < 0:
+            alpha = float(y1 - 0.125 * (y2 - y0) ** 2 / den)
+    return PulseFeatures(peak, arias_intensity(a, dt, g), width, nm, imp, alpha)
 
 
 def shot_slides(features, k: float, theta_deg, theta_m_deg,
@@ -300,17 +314,19 @@ def shot_slides(features, k: float, theta_deg, theta_m_deg,
 
 # ------------------------------------------------------------------------------ likelihood
 def _stack(features):
+    """(the tables' reference peaks, arias, the tables, the peak criterion's alpha_peak)"""
     peak = np.array([f.peak_mps2 for f in features], float)
     arias = np.array([f.arias_mps for f in features], float)
     nm = np.array([f.newmark_m for f in features], float).reshape(len(features), -1)
     imp = np.array([f.impulse_mps for f in features], float).reshape(len(features), -1)
-    return peak, arias, nm, imp
+    alpha = np.array([f.alpha for f in features], float)
+    return peak, arias, nm, imp, alpha
 
 
-def _demand(name, k, p, peak, arias, nm, imp, mu):
+def _demand(name, k, p, peak, arias, nm, imp, mu, alpha=None):
     """Y* [m/s2] of every shot for criterion ``name`` at k (or c) and threshold p."""
     if name == "peak":
-        return k * peak
+        return k * (peak if alpha is None else alpha)
     if name == "arias":
         return k * np.sqrt(arias)
     if name == "newmark":  # mu k D1(Y/k) = D_c
@@ -460,7 +476,7 @@ def fit_criterion(name: str, features, theta_deg, collapse, theta_m_deg,
     if n < 3:
         out.message = f"{n} shots: at least 3 are needed"
         return out
-    peak, arias, nm, imp = _stack(features)
+    peak, arias, nm, imp, alpha = _stack(features)
     tm = np.broadcast_to(np.asarray(theta_m_deg, float), th.shape).astype(float)
     per_shot = np.ndim(theta_m_deg) > 0
     use_err = (not per_shot and theta_m_err_deg is not None and np.isfinite(theta_m_err_deg)
@@ -469,7 +485,7 @@ def fit_criterion(name: str, features, theta_deg, collapse, theta_m_deg,
     mu0 = np.tan(np.deg2rad(tm))
     sign = np.where(y, 1.0, -1.0)
     has_p = npar == 3
-    meas = np.sqrt(arias) if name == "arias" else peak
+    meas = np.sqrt(arias) if name == "arias" else alpha if name == "peak" else peak
     pos = (m0 > 0) & (meas > 0)
     flip = m0[pos] / meas[pos]
     k_top = 4.0 * float(flip.max()) if flip.size else 1.0
@@ -507,7 +523,7 @@ def fit_criterion(name: str, features, theta_deg, collapse, theta_m_deg,
         for it, (m, mu) in enumerate(zip(margins, mus, strict=True)):
             for ik, kv in enumerate(kk):
                 for ip, pv in enumerate(pp):
-                    d = _demand(name, kv, pv, peak, arias, nm, imp, mu) - m
+                    d = _demand(name, kv, pv, peak, arias, nm, imp, mu, alpha) - m
                     z = sign[None, :] * d[None, :] / sg[:, None]
                     logl[ik, ip, :, it] = special.log_ndtr(z).sum(-1)
         top = float(logl.max())
@@ -576,7 +592,7 @@ def fit_criterion(name: str, features, theta_deg, collapse, theta_m_deg,
 
     def nll(x):
         kv, sv, pv, dz, m, mu = unpack(x)
-        d = _demand(name, kv, pv, peak, arias, nm, imp, mu) - m
+        d = _demand(name, kv, pv, peak, arias, nm, imp, mu, alpha) - m
         return -float(special.log_ndtr(sign * d / sv).sum()) + 0.5 * dz * dz
 
     starts = [x0, [x0[0], x0[1] - 1.0] + x0[2:]]
@@ -617,7 +633,7 @@ def fit_criterion(name: str, features, theta_deg, collapse, theta_m_deg,
         out.k_high = math.inf if ends_k[1] is None else math.exp(ends_k[1])
         out.threshold_low = 0.0 if ends_p[0] is None else math.exp(ends_p[0])
         out.threshold_high = math.inf if ends_p[1] is None else math.exp(ends_p[1])
-    pred = _demand(name, out.k, pv, peak, arias, nm, imp, mu) > m
+    pred = _demand(name, out.k, pv, peak, arias, nm, imp, mu, alpha) > m
     out.misclassified = [ids[i] for i in np.flatnonzero(pred != y)]
     said = []
     if out.s_mps2 < s_max * 1e-6 or (not out.misclassified and out.loglik > -1e-3):
@@ -627,6 +643,11 @@ def fit_criterion(name: str, features, theta_deg, collapse, theta_m_deg,
     else:
         out.status = "fit"
         said.append("maximum likelihood")
+    if math.isfinite(out.k_low) and not out.k_low <= out.k <= out.k_high:
+        said.append(f"the maximum-likelihood {'c' if name == 'arias' else 'k'} lies outside "
+                    f"its own {level:.0%} interval (the likelihood integrated over the scatter "
+                    "and the maximum disagree, as they do where the criterion's threshold "
+                    "describes the shots poorly): quote the interval")
     if not math.isfinite(out.k_high):
         said.append(f"k is bounded below only (k > {out.k_low:.3g} at {level:.0%}): the "
                     "likelihood stays high to the end of the search, where k and the "
