@@ -61,6 +61,7 @@ from scipy import optimize, special, stats
 from ..constants import STANDARD_GRAVITY_MPS2
 from .block import collapse_margin
 from .k_law import ONE_SIGMA
+from .k_shots import _COARSE_GRID, SHOT_GRID
 
 __all__ = ["CRITERIA", "PulseFeatures", "CriterionFit", "newmark_displacement",
            "impulse_above", "arias_intensity", "pulse_features", "fit_criterion", "shot_slides",
@@ -504,8 +505,9 @@ def fit_criterion(name: str, features, theta_deg, collapse, theta_m_deg,
         p_top = p_lo = 1.0
 
     nk, np_, ns, nt = grid
-    if not has_p:
+    if not has_p:  # the integrated likelihood, on k from the shots' own grid (SHOT_GRID)
         np_ = 1
+        nk, ns, nt = SHOT_GRID
     if use_err:
         offs = np.linspace(-3.5, 3.5, nt) * theta_m_err_deg
         w_t = np.exp(-0.5 * (offs / theta_m_err_deg) ** 2)
@@ -537,8 +539,8 @@ def fit_criterion(name: str, features, theta_deg, collapse, theta_m_deg,
     if not has_p:
         # as k from the shots: a coarse pass over three decades finds the mass, a fine one
         # integrates it; k uniform on (0, k_top]
-        kk, pp, sg, logl, joint = grid_mass(math.log(k_top * 1e-3), math.log(k_top), 40, 1,
-                                            12)
+        kk, pp, sg, logl, joint = grid_mass(math.log(k_top * 1e-3), math.log(k_top),
+                                            _COARSE_GRID[0], 1, _COARSE_GRID[1])
         wk = joint.sum(axis=(1, 2, 3))
         c = np.cumsum(wk) / wk.sum()
         i0 = max(int(np.searchsorted(c, 1e-6)) - 1, 0)
