@@ -15,6 +15,19 @@ import numpy as np
 G = 9.80665  # m/s2, standard gravity (CODATA; scipy.constants.g)
 
 
+def _plateau_draws(rng, theta_m, theta_m_sd, n_theta_m, below_deg, alpha_mean, alpha_sd,
+                   n_shots):
+    """theta_m measured n_theta_m times (mean, s.e.), the shots' inclinations below the true
+    theta_m and their alpha_peak (gamma), in this order of draws."""
+    meas = theta_m + theta_m_sd * rng.standard_normal(n_theta_m)
+    tm_mean = float(meas.mean())
+    tm_sem = float(meas.std(ddof=1) / math.sqrt(n_theta_m))
+    theta = theta_m - rng.uniform(below_deg[0], below_deg[1], n_shots)
+    shape = (alpha_mean / alpha_sd) ** 2
+    alpha = rng.gamma(shape, alpha_mean / shape, n_shots)
+    return tm_mean, tm_sem, theta, alpha
+
+
 def plateau_campaign(rng: np.random.Generator, k: float = 0.034, s: float = 0.035,
                      theta_m: float = 68.4, n_shots: int = 50, n_theta_m: int = 15,
                      theta_m_sd: float = 0.8, below_deg: tuple = (0.2, 6.0),
@@ -25,12 +38,8 @@ def plateau_campaign(rng: np.random.Generator, k: float = 0.034, s: float = 0.03
 
     Returns (alpha [m/s2], theta [deg], collapse (bool), theta_m mean [deg], its s.e. [deg]).
     """
-    meas = theta_m + theta_m_sd * rng.standard_normal(n_theta_m)
-    tm_mean = float(meas.mean())
-    tm_sem = float(meas.std(ddof=1) / math.sqrt(n_theta_m))
-    theta = theta_m - rng.uniform(below_deg[0], below_deg[1], n_shots)
-    shape = (alpha_mean / alpha_sd) ** 2
-    alpha = rng.gamma(shape, alpha_mean / shape, n_shots)
+    tm_mean, tm_sem, theta, alpha = _plateau_draws(rng, theta_m, theta_m_sd, n_theta_m,
+                                                   below_deg, alpha_mean, alpha_sd, n_shots)
     eps = s * rng.standard_normal(n_shots)
     t, tm = np.radians(theta), math.radians(theta_m)
     collapse = G * np.sin(t) > math.tan(tm) * (G * np.cos(t) - k * alpha - eps)
@@ -79,12 +88,8 @@ def criterion_campaign(rng: np.random.Generator, criterion: str = "peak", k: flo
     Returns (alpha [m/s2], tau [s], theta [deg], collapse (bool), theta_m mean [deg], its
     s.e. [deg]).
     """
-    meas = theta_m + theta_m_sd * rng.standard_normal(n_theta_m)
-    tm_mean = float(meas.mean())
-    tm_sem = float(meas.std(ddof=1) / math.sqrt(n_theta_m))
-    theta = theta_m - rng.uniform(below_deg[0], below_deg[1], n_shots)
-    shape = (alpha_mean / alpha_sd) ** 2
-    alpha = rng.gamma(shape, alpha_mean / shape, n_shots)
+    tm_mean, tm_sem, theta, alpha = _plateau_draws(rng, theta_m, theta_m_sd, n_theta_m,
+                                                   below_deg, alpha_mean, alpha_sd, n_shots)
     tau = np.exp(rng.uniform(math.log(durations[0]), math.log(durations[1]), n_shots))
     eps = s * rng.standard_normal(n_shots)
     t, tm = np.radians(theta), math.radians(theta_m)
