@@ -20,6 +20,7 @@ from labkit import __version__  # noqa: E402
 
 project = "labkit and dem"
 author = "the labkit developers"
+copyright = "2026, the labkit developers"
 release = version = __version__
 extensions = [
     "sphinx.ext.autodoc",
