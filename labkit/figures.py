@@ -36,14 +36,29 @@ CLASS_STYLE = {
 }
 
 
+#: Colours of a report's PNG figures: line plots and markers need no more, and a palette
+#: PNG is a third of the size of a full-colour one (the page embeds them: 730 -> ~270 kB for
+#: the example's four figures).
+PNG_COLOURS = 128
+
+
 def save_figure(fig, stem) -> list[Path]:
-    """Save ``fig`` as ``stem.png`` (150 dpi) and ``stem.svg``, atomically; close it."""
+    """Save ``fig`` as ``stem.png`` (150 dpi, a palette of PNG_COLOURS) and ``stem.svg`` (the
+    full vector figure), atomically; close it."""
     stem = Path(stem)
     paths = []
     for ext in ("png", "svg"):
         p = stem.with_suffix(f".{ext}")
         with atomic_path(p) as tmp:
-            fig.savefig(tmp, dpi=150, bbox_inches="tight", format=ext)
+            if ext == "png":
+                buf = io.BytesIO()
+                fig.savefig(buf, dpi=150, bbox_inches="tight", format="png")
+                buf.seek(0)
+                Image.open(buf).convert("RGB").quantize(
+                    colors=PNG_COLOURS, method=Image.Quantize.MEDIANCUT).save(
+                    tmp, format="PNG", optimize=True)
+            else:
+                fig.savefig(tmp, bbox_inches="tight", format=ext)
         paths.append(p)
     plt.close(fig)
     return paths
@@ -97,7 +112,7 @@ def _alpha_theta_panel(ax, shots, theta_m_deg, k_att, k_shots, g, th_range, amax
         if len(sel):
             ax.scatter(sel["theta_deg"], sel["alpha_peak_mps2"], s=28, linewidths=1.2,
                        zorder=3, **CLASS_STYLE[cls])
-    th = np.linspace(th_range[0], th_range[1], 800)
+    th = np.linspace(max(th_range[0], 0.0), th_range[1], 800)  # (the axis starts below 0)
     ax.plot(th, collapse_boundary(th, theta_m_deg, 1.0, g), "k-", lw=1.2, label="boundary, k = 1")
     if k_att is not None:
         ax.plot(th, collapse_boundary(th, theta_m_deg, k_att.k, g), "r-", lw=1.5,
@@ -161,7 +176,7 @@ def alpha_theta_diagram(shots: pd.DataFrame, theta_m_deg: float, *, k_att=None, 
     amax = float(shots["alpha_peak_mps2"].max()) * 1.25 if len(shots) else 20.0
     tmin = float(shots["theta_deg"].min()) - 2 if len(shots) else 0.0
     _alpha_theta_panel(ax1, shots, theta_m_deg, k_att, k_shots, g,
-                       (max(0.0, tmin), theta_m_deg + 1.5), amax, legend=True)
+                       (max(0.0, tmin) - 1.5, theta_m_deg + 1.5), amax, legend=True)
     _alpha_theta_panel(ax2, shots, theta_m_deg, k_att, k_shots, g,
                        (theta_m_deg - zoom_deg, theta_m_deg + 0.5), amax, legend=False)
     ax2.set_title(rf"zoom: the last {zoom_deg:g} deg below $\theta_m$", fontsize=9)
