@@ -97,6 +97,31 @@ def test_pages_load_every_image_and_fit_a_laptop_window(page, report):
     assert got["scroll_width"] <= got["window_width"], got
 
 
+def _page_text(html: str) -> str:
+    """What a reader reads of a page: no tags, no embedded images, entities decoded."""
+    import html as html_mod
+    import re
+
+    text = re.sub(r"data:image/[a-z]+;base64,[A-Za-z0-9+/=]+", "", html)
+    text = re.sub(r"<(script|style)[^>]*>.*?</\1>", " ", text, flags=re.S)
+    return html_mod.unescape(re.sub(r"<[^>]+>", " ", text))
+
+
+@pytest.mark.parametrize("page", ["the test report"] + COMMITTED_PAGES)
+def test_no_nan_on_a_page(page, report):
+    """Issue 25, item 4: a value that is not a number is said in words ("one layer, no
+    spread", "-", a bound), never printed as nan on a page."""
+    import re
+
+    path = report[1]["index.html"] if page == "the test report" else ROOT / page
+    text = _page_text(Path(path).read_text())
+    # (lower case: how Python and pandas print a NaN; the flags' descriptions name "NaN")
+    hits = [m.group(0) for m in re.finditer(r".{0,30}\bnan\b.{0,30}", text)]
+    assert hits == []
+    # the check itself finds one
+    assert re.search(r"\bnan\b", _page_text("<td>61.84 +/- nan deg</td>"))
+
+
 def test_the_probe_sees_a_broken_image_and_a_wide_page(tmp_path):
     """The check above can fail: a page with a missing image and a 3000 px block."""
     if shutil.which("chromium") is None:
