@@ -200,6 +200,23 @@ figcaption{font-size:.85em;color:#444} .warn{background:#fff6e0;border-left:4px 
 """
 
 
+def _bound_caption(fit) -> str:
+    """Where the shots only bound k: what the hatched band is, and why it need not match the
+    separating range the text gives (issue 25, item 4)."""
+    if fit.status == "one_class":
+        return (" The hatched band is the region of k the shots allow: they all have one "
+                "outcome, so k is bounded on one side only.")
+    if fit.status != "separated":
+        return ""
+    lo, hi = fit.k_separating
+    return (f" The hatched band spans the {fit.level:.0%} bound on k, {readable(fit.k_low)} - "
+            f"{readable(fit.k_high)}: the likelihood integrated over the threshold's scatter and "
+            "over &theta;<sub>m</sub>'s uncertainty. The separating range "
+            f"{readable(lo)} - {readable(hi)} in the text is the k that classifies every shot "
+            f"right at &theta;<sub>m</sub> = {fit.theta_m_deg:.4g} deg exactly; the two need not "
+            "coincide.")
+
+
 def _sheet_exclusions(manifest: pd.DataFrame) -> str:
     """The shots the run sheet's exclude column leaves out, with its reasons."""
     ex = manifest[manifest["status"] == "excluded"]
@@ -387,7 +404,7 @@ shots (blue: a dashed line where fitted, a hatched band where the shots only bou
 <figcaption>&alpha;<sub>peak</sub> against &theta; for {a.w_range[0]:g} &le; W &le; {a.w_range[1]:g} (the
 paper's Fig. 2c). Black: block-model boundary with k = 1; red: k from the attenuation law with
 its 68 % band (dotted); blue dashed: k fitted from these shots (or hatched: the range they bound it to); vertical dashed: the plateau
-&theta;<sub>m</sub>. Above a boundary the model predicts collapse.</figcaption></figure>
+&theta;<sub>m</sub>. Above a boundary the model predicts collapse.{_bound_caption(fit)}</figcaption></figure>
 </div>
 <h2>Example waveforms</h2><div class="fig">{waves}</div>
 <h2>Calibrated collapse model: k</h2>

@@ -263,3 +263,18 @@ def test_no_legend_over_a_marker(report):
     ax.legend(loc="center")
     assert _markers_under_legends(fig)
     plt.close("all")
+
+
+def test_a_bound_says_what_its_band_is(tmp_path):
+    """Issue 25, item 4: where the shots only bound k (separated outcomes), the alpha-theta
+    caption says what the hatched band is and why the separating range in the text differs."""
+    from labkit.model import ShotFit
+    from labkit.report import _bound_caption
+
+    fit = ShotFit("separated", "", 15, 4, k_low=0.2559, k_high=0.5702,
+                  k_separating=(0.2059, 0.6235), theta_m_deg=63.94)
+    text = _bound_caption(fit)
+    assert "0.2559 - 0.5702" in text and "0.2059 - 0.6235" in text
+    assert "need not coincide" in text
+    assert "one side only" in _bound_caption(ShotFit("one_class", "", 5, 0))
+    assert _bound_caption(ShotFit("fit", "", 50, 20)) == ""
