@@ -151,14 +151,13 @@ def test_peak_criterion_is_k_from_the_shots():
     assert fit.loglik == pytest.approx(ref.loglike, abs=0.02)
     assert fit.k_low == pytest.approx(ref.k_low, rel=0.01)
     assert fit.k_high == pytest.approx(ref.k_high, rel=0.01)
-    # given the same alpha_peak (as the ingest gives it) and the same grid, the same interval
-    # (to 9e-5: the coarse pass that finds the mass integrates theta_m on 11 points here,
-    # on 7 in k from the shots, and so sets the fine grid's ends slightly apart)
+    # given the same alpha_peak (as the ingest gives it), the same interval: the peak row
+    # is computed by k from the shots' own shot_likelihood_k
     feats = _features(alpha, tau, rng)
     for f, a in zip(feats, alpha, strict=True):
         f.alpha_peak_mps2 = float(a)
     same = fit_criterion("peak", feats, th, y, tm, theta_m_err_deg=sem)
-    assert (same.k_low, same.k_high) == pytest.approx((ref.k_low, ref.k_high), rel=2e-4)
+    assert (same.k_low, same.k_high) == pytest.approx((ref.k_low, ref.k_high), rel=1e-12)
     assert same.k == pytest.approx(ref.k, rel=1e-4)  # two optimisers of one likelihood
 
 

@@ -61,7 +61,7 @@ from scipy import optimize, special, stats
 from ..constants import STANDARD_GRAVITY_MPS2
 from .block import collapse_margin
 from .k_law import ONE_SIGMA
-from .k_shots import _COARSE_GRID, SHOT_GRID
+from .k_shots import _quantile, shot_likelihood_k
 
 __all__ = ["CRITERIA", "PulseFeatures", "CriterionFit", "newmark_displacement",
            "impulse_above", "arias_intensity", "pulse_features", "fit_criterion", "shot_slides",
@@ -82,7 +82,7 @@ AIC_INDISTINCT = 2.0
 #: Number of free parameters of each criterion (k or c, the threshold where it has one, s).
 N_PARAMS = {"peak": 2, "newmark": 3, "impulse": 3, "arias": 2}
 
-#: Grid of the likelihood: points in k, in the threshold, in s, in theta_m.
+#: Grid that finds newmark's and impulse's maximum: points in k, the threshold, s, theta_m.
 CRITERIA_GRID = (96, 32, 20, 7)
 
 #: The threshold (D_c, J_c) is searched over nine decades below the largest any shot reaches
@@ -423,15 +423,6 @@ _UNITS = {"peak": ("-", ""), "newmark": ("-", "m"), "impulse": ("-", "m/s"),
           "arias": ("m^0.5 s^-1.5", "")}
 
 
-def _quantiles(x, w, ps):
-    c = np.cumsum(w)
-    c = np.concatenate([[0.0], c / c[-1]])
-    lx = np.log(x)
-    d = lx[1] - lx[0] if len(x) > 1 else 1.0
-    edges = np.concatenate([[lx[0] - d / 2], (lx[1:] + lx[:-1]) / 2, [lx[-1] + d / 2]])
-    return [float(np.exp(np.interp(p, c, edges))) for p in ps]
-
-
 def fit_criterion(name: str, features, theta_deg, collapse, theta_m_deg,
                   g: float = STANDARD_GRAVITY_MPS2, theta_m_err_deg: float | None = None,
                   run_ids=None, level: float = ONE_SIGMA,
@@ -459,7 +450,8 @@ def fit_criterion(name: str, features, theta_deg, collapse, theta_m_deg,
     level : float
         Probability of the intervals.
     grid : tuple
-        Points in k, threshold, s, theta_m of the integrated likelihood.
+        Points in k, threshold, s, theta_m of the grid that finds the maximum of newmark
+        and impulse (peak and arias use k from the shots' own grid).
     """
     if name not in CRITERIA:
         raise ValueError(f"criterion: expected one of {CRITERIA}, got {name!r}")
@@ -505,51 +497,40 @@ def fit_criterion(name: str, features, theta_deg, collapse, theta_m_deg,
         p_top = p_lo = 1.0
 
     nk, np_, ns, nt = grid
-    if not has_p:  # the integrated likelihood, on k from the shots' own grid (SHOT_GRID)
-        np_ = 1
-        nk, ns, nt = SHOT_GRID
     if use_err:
         offs = np.linspace(-3.5, 3.5, nt) * theta_m_err_deg
-        w_t = np.exp(-0.5 * (offs / theta_m_err_deg) ** 2)
     else:
-        offs, w_t = np.zeros(1), np.ones(1)
-    margins = [collapse_margin(th, tm + o, g) for o in offs]
-    mus = [np.tan(np.deg2rad(tm + o)) for o in offs]
+        offs = np.zeros(1)
 
-    def grid_mass(lk_lo, lk_hi, nk, np_, ns):
-        lk = np.linspace(lk_lo, lk_hi, nk)
-        lp = np.linspace(math.log(p_lo), math.log(p_top), np_) if has_p else np.zeros(1)
-        ls = np.linspace(math.log(s_max * 1e-4), math.log(s_max), ns)
-        kk, pp, sg = np.exp(lk), np.exp(lp), np.exp(ls)
-        logl = np.empty((nk, len(pp), ns, len(offs)))
-        for it, (m, mu) in enumerate(zip(margins, mus, strict=True)):
+    def grid_loglike(lk_lo, lk_hi, nk, np_, ns):
+        """log L on a grid of k, the threshold and s, at each theta_m offset."""
+        kk = np.exp(np.linspace(lk_lo, lk_hi, nk))
+        pp = np.exp(np.linspace(math.log(p_lo), math.log(p_top), np_))
+        sg = np.exp(np.linspace(math.log(s_max * 1e-4), math.log(s_max), ns))
+        logl = np.empty((nk, np_, ns, len(offs)))
+        for it, o in enumerate(offs):
+            m, mu = collapse_margin(th, tm + o, g), np.tan(np.deg2rad(tm + o))
             for ik, kv in enumerate(kk):
                 for ip, pv in enumerate(pp):
                     d = _demand(name, kv, pv, peak, arias, nm, imp, mu, alpha) - m
                     z = sign[None, :] * d[None, :] / sg[:, None]
                     logl[ik, ip, :, it] = special.log_ndtr(z).sum(-1)
-        top = float(logl.max())
-        # log grids weighted to uniform priors in k and s, log-uniform in the threshold
-        joint = (np.exp(logl - top) * w_t[None, None, None, :]
-                 * kk[:, None, None, None] * sg[None, None, :, None])
-        return kk, pp, sg, logl, joint
+        return kk, pp, sg, logl
 
     p_lo_q, p_hi_q = 0.5 - level / 2, 0.5 + level / 2
     profiled = False
     if not has_p:
-        # as k from the shots: a coarse pass over three decades finds the mass, a fine one
-        # integrates it; k uniform on (0, k_top]
-        kk, pp, sg, logl, joint = grid_mass(math.log(k_top * 1e-3), math.log(k_top),
-                                            _COARSE_GRID[0], 1, _COARSE_GRID[1])
-        wk = joint.sum(axis=(1, 2, 3))
-        c = np.cumsum(wk) / wk.sum()
-        i0 = max(int(np.searchsorted(c, 1e-6)) - 1, 0)
-        i1 = min(int(np.searchsorted(c, 1 - 1e-6)) + 1, len(kk) - 1)
-        kk, pp, sg, logl, joint = grid_mass(math.log(kk[i0]), math.log(kk[i1]), nk, 1, ns)
-        wk = joint.sum(axis=(1, 2, 3))
-        out.k_low, out.k_high = _quantiles(kk, wk, (p_lo_q, p_hi_q))
+        # Y* = k x (alpha_peak or sqrt(I_a)): k from the shots' own integrated likelihood
+        # (shot_likelihood_k: s and theta_m integrated out, k uniform on (0, k_top]), the
+        # same computation, so the peak row's interval is k from the shots'
+        post = shot_likelihood_k(meas, th, y, theta_m_deg, g,
+                                 theta_m_err_deg if use_err else None)
+        out.k_low, out.k_high = (_quantile(post["k"], post["weight"], q)
+                                 for q in (p_lo_q, p_hi_q))
         out.interval_method = ("likelihood integrated over s and theta_m, k uniform on "
-                               f"(0, {k_top:.3g}]")
+                               f"(0, {post['k_max']:.3g}]")
+        x0 = [math.log(float(post["k"][int(np.argmax(post["profile_loglike"]))])),
+              math.log(float(post["s"][int(np.argmax(post["s_weight"]))]))]
     else:
         # k and the threshold trade off (at yields far below the peak the block's slide
         # depends on the impulse alone, D ~ mu k^2 I^2 / (2 a_c)): no prior on the threshold
@@ -557,19 +538,19 @@ def fit_criterion(name: str, features, theta_deg, collapse, theta_m_deg,
         # truth (measured: benchmarks/criteria_coverage.py), so k's interval is the
         # likelihood-ratio set of the profile likelihood (s, the threshold and theta_m, with
         # its Gaussian term, maximised; Wilks: -2 log ratio <= chi2_1 at the level), a bound
-        # where it reaches the end of the search
-        # (the grid here only finds where the maximum lies; the set is traced below)
-        kk, pp, sg, logl, _ = grid_mass(math.log(k_top * 1e-3), math.log(k_top), nk, np_, ns)
+        # where it reaches the end of the search. The grid here only finds where the maximum
+        # lies (at the nominal theta_m); the set is traced below.
+        kk, pp, sg, logl = grid_loglike(math.log(k_top * 1e-3), math.log(k_top), nk, np_, ns)
         profiled = True
         out.interval_method = ("likelihood-ratio set of the profile likelihood (s, the "
                                "threshold and theta_m maximised); k searched in "
                                f"({k_top * 1e-3:.3g}, {k_top:.3g}]")
+        it0 = len(offs) // 2
+        ib = np.unravel_index(int(np.argmax(logl[..., it0])), logl[..., it0].shape)
+        x0 = [math.log(kk[ib[0]]), math.log(sg[ib[2]]), math.log(pp[ib[1]])]
 
     # maximum likelihood from the grid's best point; theta_m (scalar, with an error) a
     # nuisance parameter constrained by its Gaussian term, as in k from the shots
-    it0 = len(offs) // 2
-    ib = np.unravel_index(int(np.argmax(logl[..., it0])), logl[..., it0].shape)
-    x0 = [math.log(kk[ib[0]]), math.log(sg[ib[2]])] + ([math.log(pp[ib[1]])] if has_p else [])
     bounds = [(math.log(k_top * 1e-6), math.log(k_top * 10)),
               (math.log(s_max * 1e-9), math.log(s_max * 10))]
     if has_p:
