@@ -61,6 +61,11 @@ PULSE_DECAY_FRACTION = 0.5
 #: The envelope's window, in lengths of the first pulse [-]: long enough to hold a whole period
 #: of ringing at the pulse's own frequency, so that a zero crossing is not taken for a decay.
 PULSE_ENVELOPE_WINDOWS = 4
+#: A lab file whose whole record is shorter than this [s] cannot hold a quiet lead and an
+#: impact's 0.1-1 ms pulse after it: where such a record also leaves no room for a baseline,
+#: the message says that its time column may be in another unit than its header says (seconds
+#: under 'Time (ms)' make a 70 ms record 0.07 ms long, sampled at 5e7 Hz).
+SHORT_RECORD_S = 1e-3
 
 
 @dataclass(frozen=True)
@@ -718,6 +723,21 @@ def params_from_setup(setup, overrides: dict | None = None) -> ReductionParams:
     return ReductionParams(**kw)
 
 
+def _short_record_hint(tr, message: str) -> str:
+    """Where a file's record leaves no room for a baseline and lasts less than
+    :data:`SHORT_RECORD_S`, the likely cause: a time column in another unit than its header says."""
+    fs = float(tr.stats.sampling_rate)
+    duration = tr.stats.npts / fs
+    if not message.startswith("no room for a baseline") or duration >= SHORT_RECORD_S:
+        return ""
+    name = (getattr(tr.stats, "labkit", None) or {}).get("time_name") or "the time column"
+    return (f"; the whole record is {duration * 1e3:.3g} ms long, sampled at {fs:.3g} Hz: a "
+            f"shot's record holds milliseconds of quiet before its pulse, so {name!r} may hold "
+            "values in another unit than it is read in (seconds under a 'ms' header make the "
+            "record 1000x shorter): check its header's unit, or --time-unit / "
+            "accelerometer.time_unit")
+
+
 def reduce_trace(tr, params: ReductionParams = ReductionParams()) -> PeakResult:
     """Reduce an ObsPy Trace (samples in m/s2) and append the steps to ``tr.stats.processing``.
 
@@ -737,7 +757,7 @@ def reduce_trace(tr, params: ReductionParams = ReductionParams()) -> PeakResult:
             raise InputError(source, str(exc), row=int(line0) + exc.sample,
                              field=labkit_stats.get("accel_name")) from None
         where = f"trace {tr.id}: " if tr.id.strip(".") else ""
-        raise InputError(source, where + str(exc)) from None
+        raise InputError(source, where + str(exc) + _short_record_hint(tr, str(exc))) from None
     record(tr,
         f"labkit.reduce.detect_onset(method={params.onset_method!r}, "
         f"threshold_sigma={params.onset_threshold_sigma}) -> onset_s={res.onset_s:.6g}")

@@ -59,6 +59,30 @@ def test_pick_bad_file_is_a_message_not_a_traceback(tmp_path, capsys):
     assert "labkit: error:" in err and "line 4" in err and "Traceback" not in err
 
 
+@pytest.mark.parametrize("header,hint", [("Time (ms)", True), ("Time (s)", False)])
+def test_pick_says_a_time_column_in_seconds_under_a_ms_header(tmp_path, capsys, header, hint):
+    """Issue 23, item 8: a 70 ms record written in seconds under 'Time (ms)' reads as 0.07 ms at
+    5e7 Hz and leaves no room for a baseline; the message names the likely cause. Control: the
+    same numbers under 'Time (s)' reduce to the pulse written (8 m/s2)."""
+    import numpy as np
+
+    t = np.arange(-0.02, 0.05, 2e-5)
+    a = np.random.default_rng(1).normal(0, 0.006, t.size) - 8 * np.exp(-((t - 0.001) / 2e-4) ** 2)
+    f = tmp_path / "shot.csv"
+    f.write_text(f"{header},Acceleration (m/s2)\n"
+                 + "".join(f"{x:.6f},{y:.6f}\n" for x, y in zip(t, a, strict=True)))
+    rc = main(["pick", str(f), "--json"])
+    cap = capsys.readouterr()
+    if hint:
+        assert rc != 0
+        assert "no room for a baseline" in cap.err
+        assert "the whole record is 0.07 ms long, sampled at 5e+07 Hz" in cap.err
+        assert "'Time (ms)' may hold values in another unit" in cap.err
+    else:
+        assert rc == 0, cap.err
+        assert json.loads(cap.out)["alpha_peak_mps2"] == pytest.approx(8.0, rel=0.01)
+
+
 def test_k_json_paper_values(capsys):
     rc = main(["k", "--beta0", "0.33", "--beta0-err", "0.05", "--gamma2", "1.36",
                "--gamma2-err", "0.05", "--grain-mm", "0.4", "--thickness-mm", "28",
