@@ -111,7 +111,7 @@ def impacts_section(run_dir: Path, subsets: int = 8) -> dict:
 
     Error of gamma1, gamma2, beta0 and k (lab geometry) against the fit of all impacts at the fit
     speed, against the wall time those impacts cost (median impact wall time x n)."""
-    from dem.fit import fit_attenuation, load_impacts
+    from dem.bed.fit import fit_attenuation, load_impacts
 
     settings = json.loads((run_dir / "reproduce_settings.json").read_text())
     z = np.load(run_dir / "bed.npz")
@@ -158,9 +158,9 @@ def dt_section(run_dir: Path, fractions=(10, 25, 50, 100, 200)) -> dict:
     time."""
     import time as _time
 
+    from dem.bed.ensemble import plan_impacts, run_ensemble
+    from dem.bed.fit import fit_attenuation, load_impacts
     from dem.engine import contact_time
-    from dem.ensemble import plan_impacts, run_ensemble
-    from dem.fit import fit_attenuation, load_impacts
     from dem.scene import parse_scene
 
     settings = json.loads((run_dir / "reproduce_settings.json").read_text())
@@ -203,7 +203,7 @@ def dt_section(run_dir: Path, fractions=(10, 25, 50, 100, 200)) -> dict:
 def _fit_setting(run_dir: Path, n_imp: int | None = None) -> dict:
     """gamma1, gamma2, beta0 (fit values and 1-sigma errors) and k +/- dk (linear, lab
     geometry) from the impacts at the fit speed stored in a run folder (the first n_imp)."""
-    from dem.fit import fit_attenuation, load_impacts
+    from dem.bed.fit import fit_attenuation, load_impacts
 
     settings = json.loads((run_dir / "reproduce_settings.json").read_text()) \
         if (run_dir / "reproduce_settings.json").exists() else None
@@ -239,9 +239,9 @@ def _run_setting(run_dir: Path, doc: dict, rep: dict, n_imp: int, bed_from=None,
     as it is), n_imp impacts at the fit speed, the fit. Resumable: what is on disk is reused."""
     import shutil
 
+    from dem.bed.ensemble import plan_impacts, run_ensemble
+    from dem.bed.prepare import prepare_bed, relax_bed
     from dem.engine import load_checkpoint
-    from dem.ensemble import plan_impacts, run_ensemble
-    from dem.reproduce import prepare_bed, relax_bed
     from dem.scene import parse_scene
 
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -292,7 +292,7 @@ def size_section(paper_run: Path, radii_d=(8, 12, 16), n_imp: int = 6) -> dict:
     """Bed size: the paper scene in cylinders of radius 8, 12, 16 d (same bed thickness: the
     count scales with R^2), each poured and relaxed as the paper preset does, n_imp impacts at
     the fit speed; against the paper bed itself (R = 20 d), n_imp impacts run now."""
-    from dem.reproduce import load_preset
+    from dem.bed.reproduce import load_preset
 
     doc0, rep, _ = load_preset("paper")
     d = doc0["particles"]["diameter_m"]
@@ -318,7 +318,7 @@ def stiffness_section(paper_run: Path, overlaps=(0.005, 0.01, 0.05), n_imp: int 
     sphere onto one at rest, is 0.5 %, 1 %, 2 % (the paper run) or 5 % of d; dt = t_c / 52 at
     each (as the paper preset); the paper bed carried over to each law (relaxed with it, then
     run free); against the stiffest."""
-    from dem.reproduce import load_preset
+    from dem.bed.reproduce import load_preset
 
     doc0, rep, _ = load_preset("paper")
     d = doc0["particles"]["diameter_m"]

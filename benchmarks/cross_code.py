@@ -30,7 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from benchmarks.startup import cpu_model  # noqa: E402
-from dem.fit import ensemble_profiles, fit_attenuation, fit_gaussian  # noqa: E402
+from dem.bed.fit import ensemble_profiles, fit_attenuation, fit_gaussian  # noqa: E402
 from dem.lammps import find_lmp, impact_in_lammps  # noqa: E402
 from labkit.atomic import atomic_write_text  # noqa: E402
 

@@ -1,7 +1,7 @@
 """DEM throughput on the paper's bed, for each effect switched on against the bare scene.
 
 The bed: 32,768 spheres, d = 10 mm, 1 g, in a roofless cylinder of radius 20 d, prepared as
-the ``paper`` preset prepares it (dem.reproduce.prepare_bed: poured with a soft linear spring,
+the ``paper`` preset prepares it (dem.bed.prepare.prepare_bed: poured with a soft linear spring,
 relaxed with the stiff law k_n = 2e7 N/m, e = 0.9, and viscous drag, then run free; docs/lammps_reference.md:
 a bed settled with soft springs pops when switched to stiff ones). The bed is cached in
 ``benchmarks/.cache/`` (bulk data, not committed).
@@ -35,8 +35,9 @@ import numba
 import numpy as np
 
 from dem import __version__, lammps
+from dem.bed.prepare import prepare_bed
+from dem.bed.reproduce import load_preset
 from dem.engine import Simulation, add_projectile, load_checkpoint, run_with_probes
-from dem.reproduce import load_preset, prepare_bed
 from dem.scene import ImpactStage, parse_scene
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -76,7 +77,7 @@ def doc(count, law="hooke", kn=2e7, friction=False, cohesion=False, probes=False
 
 
 def make_bed(count: int, cache: Path, progress=True) -> Path:
-    """The paper preset's bed preparation (dem.reproduce.prepare_bed) on this benchmark's scene."""
+    """The paper preset's bed preparation (dem.bed.prepare.prepare_bed) on this benchmark's scene."""
     _, rep, _ = load_preset("paper")
     cached = (cache / f"bed_{count}" / "bed.npz").exists()
     path, info = prepare_bed(doc(count), rep, cache / f"bed_{count}", progress)

@@ -2,7 +2,7 @@
 time step, with the wall time of each test (accuracy against run time).
 
 The quasi-static limit is what the lab measures (it tilts slowly); a DEM tilt is a ramp of
-gravity's direction at a rate, and a faster ramp overshoots. The layer: dem.layer.LayerSpec's
+gravity's direction at a rate, and a faster ramp overshoots. The layer: dem.wetlayer.layer.LayerSpec's
 default (16 x 12 grains, 6.4 thick, W = 0.0069, seed 1; Bond number
 8.0 and bridges that form on contact, the ``wet`` campaign preset's), prepared once; each test starts from it at
 ``--start`` deg. Tests run as separate processes, ``--jobs`` at a time (2: both cores of the
@@ -30,7 +30,7 @@ sys.path.insert(0, str(ROOT))
 def _one(job):
     import numba
 
-    from dem.layer import LayerSpec, prepare_layer, tilt_test
+    from dem.wetlayer.layer import LayerSpec, prepare_layer, tilt_test
 
     numba.set_num_threads(1)
     W, seed, rate, dtf, start, work, bond, prep_dt, formation = job
@@ -65,7 +65,7 @@ def main(argv=None):
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "benchmarks")
     a = ap.parse_args(argv)
     from benchmarks.startup import cpu_model
-    from dem.layer import LayerSpec
+    from dem.wetlayer.layer import LayerSpec
 
     a.work = a.work / f"{a.formation}_bo{a.bond}_W{a.W:g}_s{a.seed}"  # layers cached per kind
     a.work.mkdir(parents=True, exist_ok=True)
@@ -90,7 +90,7 @@ def main(argv=None):
         r["minus_slowest_deg"] = r["theta_slip_deg"] - ref
     out = {"cpu": cpu_model(), "jobs": a.jobs, "W": a.W, "seed": a.seed, "start_deg": a.start,
            "bond_number": LayerSpec(W=a.W, bond=bond).bond_number, "bridge_formation": f,
-           "layer": "dem.layer.LayerSpec default (16 x 12 x 6.4 d, d = 10 mm)", "rows": rows,
+           "layer": "dem.wetlayer.layer.LayerSpec default (16 x 12 x 6.4 d, d = 10 mm)", "rows": rows,
            "note": "the rate series shares one layer (prepared with the base dt); the dt series "
                    "runs on that layer and on a layer prepared with its own dt (another "
                    "packing: the difference is a realisation's, not the integrator's)"}
@@ -111,7 +111,7 @@ def main(argv=None):
 def _prep(job):
     import numba
 
-    from dem.layer import LayerSpec, prepare_layer
+    from dem.wetlayer.layer import LayerSpec, prepare_layer
 
     numba.set_num_threads(1)
     W, seed, dtf, work, bond, formation = job

@@ -10,9 +10,9 @@ base's friction and cohesion c: rho g h sin(theta) = mu rho g h cos(theta) + c, 
 theta_m of a wet pile depends on its size). At a fixed Bond number C is a constant of the
 bridges and the packing, so theta_m falls with h towards the dry friction angle. This is why
 the DEM's layer cannot keep the lab's Bond number (Bo = 110 with 70 grains of depth) at 6 grains
-of depth, and what the ``slab`` scaling of dem.layer (Bo d / h kept) assumes.
+of depth, and what the ``slab`` scaling of dem.wetlayer.layer (Bo d / h kept) assumes.
 
-The layers: dem.layer.LayerSpec's (16 x 12 grains of 10 mm on a base 40 long, W = 0.0069,
+The layers: dem.wetlayer.layer.LayerSpec's (16 x 12 grains of 10 mm on a base 40 long, W = 0.0069,
 bridges on contact, Bond number 8.0: the wet campaign preset's) at nominal thicknesses
 ``--thicknesses`` [d], two seeds each; each is prepared and tilted from 20 deg at 10 deg/s as
 the campaign does (so the preset's own thickness reproduces the campaign's tilt tests), ``--jobs``
@@ -45,7 +45,7 @@ sys.path.insert(0, str(ROOT))
 def _one(job):
     import numba
 
-    from dem.layer import LayerSpec, prepare_layer, tilt_test
+    from dem.wetlayer.layer import LayerSpec, prepare_layer, tilt_test
 
     numba.set_num_threads(1)
     h, seed, W, bond, start, rate, max_deg, work = job

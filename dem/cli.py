@@ -181,7 +181,7 @@ def main(argv=None) -> int:
                           + (f", about {est:.3g} s" if est is not None else ""))
             return 0
         if a.cmd == "reproduce":
-            from .reproduce import reproduce
+            from .bed.reproduce import reproduce
 
             summary = reproduce(a.preset, a.out, a.scheduler, a.workers, not a.quiet, a.report,
                                 beds=a.beds)
@@ -200,20 +200,20 @@ def main(argv=None) -> int:
             print(f"attenuation: {summary['attenuation']}\nreport: {summary['report']}")
             return 1 if failed else 0
         if a.cmd == "campaign":
-            from .campaign import run_campaign
-            from .campaign_report import write_campaign_report
+            from .wetlayer.campaign import run_campaign
+            from .wetlayer.report import write_report
 
             summary = run_campaign(a.preset, a.out, a.scheduler, a.workers, not a.quiet)
             if summary.get("depth_study"):
                 _print_depth_study(summary)
             else:
                 _print_campaign(summary)
-            print(f"report: {write_campaign_report(a.out, a.report or a.out / 'report')}")
+            print(f"report: {write_report(a.out, a.report or a.out / 'report')}")
             return 1 if summary["failed"] else 0
         if a.cmd == "campaign-report":
-            from .campaign_report import write_campaign_report
+            from .wetlayer.report import write_report
 
-            print(f"report: {write_campaign_report(a.campaign, a.out, a.labkit)}")
+            print(f"report: {write_report(a.campaign, a.out, a.labkit)}")
             return 0
         if a.cmd == "export":
             from .export import export_run
@@ -222,7 +222,7 @@ def main(argv=None) -> int:
             print(f"dem export: {len(paths)} file(s) ({a.format}) in {a.out}")
             return 0
         if a.cmd == "fit":
-            from .reproduce import refit
+            from .bed.reproduce import refit
 
             out = refit(a.run_dir, a.out)
             law = out["law"]["parameters"]

@@ -1,6 +1,6 @@
 """Contact laws as pure functions of one pair: the reference the kernels are tested against.
 
-Conventions: n is the unit vector from particle i to particle j, delta = R_i + R_j - |x_j - x_i|
+Conventions: n is the unit vector from particle i to particle j, delta = R_i + R_j - ``|x_j - x_i|``
 the overlap [m] (> 0 in contact), v_n = (v_j - v_i) . n the normal relative velocity [m/s]
 (< 0 approaching). The normal force on i is -f n, on j +f n, with
 

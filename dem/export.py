@@ -1,4 +1,4 @@
-"""A run's snapshots in the formats the field's viewers open (issue 25, item 6).
+"""A run's snapshots in the formats the field's viewers open (OVITO, ParaView).
 
 ``dem export RUN_DIR [--stage N] --format extxyz|lammps-dump|vtu --out DIR`` writes one file
 per stage checkpoint (``stage_KK_kind.npz``, what ``dem run`` leaves) and per snapshot of

@@ -27,7 +27,7 @@ SI units throughout. A scene declares what the physics is; nothing else runs::
     [cohesion]                  # optional; absent: no extended search range
     surface_tension_Npm = 0.072
     contact_angle_deg = 0.0
-    bridge_volume_m3 = 1e-9     # dem.wet.bridge_volume(W, ...) from a water content
+    bridge_volume_m3 = 1e-9     # dem.wetlayer.wet.bridge_volume(W, ...) from a water content
     walls = true                # bridges to the walls too
     formation = "reach"         # or "contact": a bridge forms on contact, breaks beyond rupture
 
@@ -193,7 +193,7 @@ class Cohesion:
     2005); both break at the Lian et al. (1993) rupture distance (dem.contact).
 
     surface_tension_Npm [N/m], contact_angle_deg [deg], bridge_volume_m3 [m3] (one volume for
-    every bridge: dem.wet.bridge_volume maps a water content to it); rupture_distance_m =
+    every bridge: dem.wetlayer.wet.bridge_volume maps a water content to it); rupture_distance_m =
     (1 + theta / 2) V^(1/3) unless given; walls: bridges to the walls too (default true).
     formation: "reach" (default): a bridge acts whenever the gap is below the rupture
     distance, whether or not the grains ever touched; "contact": a bridge forms when two

@@ -510,7 +510,7 @@ def _criteria_section(a: Analysis, out: Path):
                     for name, f in crit.items()
                     if f["status"] != "too_few" and f["message"] != "maximum likelihood")
     # every fitted shot's measures, and its Newmark slide over a grid of k (what a simulated
-    # campaign's report compares with the layer's own motion: dem.campaign_report)
+    # campaign's report compares with the layer's own motion: dem.wetlayer.campaign_report)
     shots = a.fit_shots[a.fit_shots["run_id"].isin(list(a.ingest.pulses))]
     g = a.ingest.campaign.setup.gravity_mps2
     tm = (a.plateau["mean_deg"] if a.theta_m_mode == "plateau" else

@@ -162,7 +162,7 @@ def test_engine_wall_bridge_is_the_sphere_plate_force(gap_frac):
 
 # ------------------------------------------------------------ water content and scaling
 def test_bridge_volume_rule_and_its_limits():
-    from dem import wet
+    from dem.wetlayer import wet
 
     d = 0.4e-3
     vg = math.pi / 6 * d**3
@@ -179,7 +179,7 @@ def test_bridge_volume_rule_and_its_limits():
 
 
 def test_bond_number_of_the_lab_and_the_scaled_surface_tension():
-    from dem import wet
+    from dem.wetlayer import wet
 
     # 0.4 mm glass beads in water: F_cap = 2 pi (0.2 mm) 0.072 N/m = 9.05e-5 N, weight 8.2e-7 N
     bo = wet.bond_number(0.072, 0.4e-3, 2500.0)

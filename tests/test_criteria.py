@@ -225,12 +225,12 @@ def test_synth_newmark_needs_its_displacement(tmp_path, capsys):
 
 
 def test_slide_against_motion_reads_labkits_table(tmp_path):
-    """dem's comparison of labkit's slides with the layer's motion (dem.campaign_report):
+    """dem's comparison of labkit's slides with the layer's motion (dem.wetlayer.campaign_report):
     from the files alone; a slide ranked exactly as the motion gives rank correlation 1 at
     that k, and the control column (the peak's excess) is computed from the same shots."""
     import pandas as pd
 
-    from dem.campaign_report import RHO, RHO_PEAK, slide_against_motion
+    from dem.wetlayer.campaign_report import RHO, RHO_PEAK, slide_against_motion
 
     rng = np.random.default_rng(2)
     n = 12

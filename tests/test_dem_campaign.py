@@ -10,9 +10,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dem.campaign import CampaignPlan, load_campaign_preset, plan_shots, run_campaign
-from dem.layer import SHOT_MAX_OVERLAP, SHOT_QUIET_SIGMA, baseline_departure, impact_shot, lab_record, lab_time_scale
 from dem.scene import SceneError
+from dem.wetlayer.campaign import CampaignPlan, load_campaign_preset, plan_shots, run_campaign
+from dem.wetlayer.layer import (
+    SHOT_MAX_OVERLAP,
+    SHOT_QUIET_SIGMA,
+    baseline_departure,
+    impact_shot,
+    lab_record,
+    lab_time_scale,
+)
 
 
 def test_presets_load_and_bad_keys_are_named(tmp_path):
@@ -66,7 +73,7 @@ def test_shot_plan_stays_below_each_layers_own_slip_angle(tmp_path):
     # (snapped to the checkpoints) spread over the window
     th = [s["theta_deg"] for s in impacts]
     assert max(th) - min(th) >= plan.shot_span_deg - plan.shot_gap_deg - 2 * plan.checkpoint_step_deg
-    from dem.campaign import _speeds
+    from dem.wetlayer.campaign import _speeds
 
     lo, hi = np.log(plan.speed_min_mps), np.log(plan.speed_max_mps)
     cell = np.floor((np.log([s["speed_mps"] for s in impacts]) - lo) / (hi - lo) * 12)
@@ -157,7 +164,7 @@ def test_quick_campaign_is_read_by_labkit_like_a_lab_campaign(quick_campaign, tm
                                                                                "collapse"}
     # campaign.toml declares the pulse's window: 10 contact times of the projectile on a grain,
     # on the lab's clock (the impact's pulse, not the layer sliding over the sensor later)
-    from dem.layer import lab_time_scale, projectile_contact_time
+    from dem.wetlayer.layer import lab_time_scale, projectile_contact_time
 
     toml = tomllib.loads((out / "campaign.toml").read_text())
     tc = projectile_contact_time(plan.spec(0.0, 0), plan.projectile_mass_kg) * lab_time_scale(
@@ -289,7 +296,7 @@ def test_a_rerun_with_another_plan_is_refused_and_names_what_differs(quick_campa
 def test_tilt_test_integrates_the_same_layer_with_another_dt(quick_campaign, tmp_path):
     """tilt_test(dt_fraction=) (benchmarks/tilt_convergence.py) runs the layer as poured with
     another time step: half the dt, twice the steps over the same angles."""
-    from dem.layer import tilt_test
+    from dem.wetlayer.layer import tilt_test
 
     out, _ = quick_campaign
     plan = load_campaign_preset("wet_quick")
@@ -340,7 +347,7 @@ def _shot(a, th, seed, collapse, W=0.0069):
 
 
 def test_k_by_counting_finds_the_block_models_boundary():
-    from dem.campaign_report import k_scan, realisation_scans
+    from dem.wetlayer.campaign_report import k_scan, realisation_scans
 
     g = 9.80665
     # theta_m = 60, theta = 30: the boundary (paper, block model) k alpha = g sin 30 / sin 60
@@ -372,7 +379,7 @@ def test_own_angle_fit_recovers_k_from_block_model_shots(rng):
     k = 0.03, s = 0.5 m/s2: the fit of all the shots holds 0.03 in its 95 % interval and lies
     within 10 % of it, each layer's alone within 25 %; a fourth layer that never slipped gives
     its shots no angle."""
-    from dem.campaign_report import own_angle_fits
+    from dem.wetlayer.campaign_report import own_angle_fits
 
     g, k, s_true = 9.80665, 0.03, 0.5
     slip = {(0.0069, 1): 55.0, (0.0069, 2): 62.0, (0.0069, 3): 70.0, (0.0069, 4): None}
@@ -466,7 +473,7 @@ def test_the_failure_mode_is_named_from_the_displacement_profile(disp, mode, h_h
     """Profiles built by hand: a block that slides whole on the beads (the lab's wet mode), a
     shear plane just above the bottom grains (what the DEM's "block" layers do), one inside,
     and a surface flow (a dry pile); the mode and the height of half the top's displacement."""
-    from dem.campaign_report import failure_profile
+    from dem.wetlayer.campaign_report import failure_profile
 
     fp = failure_profile(*_profile_layer(disp))
     assert fp["mode"] == mode
@@ -475,7 +482,7 @@ def test_the_failure_mode_is_named_from_the_displacement_profile(disp, mode, h_h
 
 
 def test_the_critical_acceleration_and_the_outcome_at_fixed_distance():
-    from dem.campaign_report import outcome_by_distance
+    from dem.wetlayer.campaign_report import outcome_by_distance
     from labkit.model import collapse_margin as critical_acceleration
 
     g = 9.80665
@@ -493,3 +500,18 @@ def test_the_critical_acceleration_and_the_outcome_at_fixed_distance():
     assert near["misclassified by it"] == 0 and near["misclassified ignoring the peak"] == 2
     assert near["best threshold [m/s2]"] == 10
     assert far["misclassified by it"] == far["misclassified ignoring the peak"] == 2
+
+
+def test_longest_hold_tie_does_not_depend_on_task_order():
+    """The summary's longest hold: two shots held equally long (holds are whole windows) give
+    the first run_id whichever task ended first (a rerun of wet_quick named the other one)."""
+    from dem.wetlayer.campaign import _holds
+
+    def shot(run_id, hold):
+        return {"run_id": run_id, "hold_s": hold, "creep_s": 0.05, "quiet_sigma": 6.0,
+                "baseline_quiet": True, "baseline_departure_sigma": 1.0}
+
+    a = [shot("DEM-b", 0.09), shot("DEM-a", 0.09), shot("DEM-c", 0.05)]
+    assert _holds(a)["longest_run_id"] == "DEM-a"
+    assert _holds(a[::-1])["longest_run_id"] == "DEM-a"
+    assert _holds([shot("DEM-b", 0.10), *a[1:]])["longest_run_id"] == "DEM-b"

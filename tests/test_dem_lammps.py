@@ -126,7 +126,7 @@ def test_the_same_impact_in_lammps_gives_our_binned_peaks(tmp_path):
     """A small bed (700 spheres, cylinder of 5 d), one impact at 40 m/s, rerun in LAMMPS from
     the same checkpoint: the downward peaks on the axis agree to 10 % bin by bin (on the 2,000-
     sphere quick bed they agreed to 1-4 %; the codes' rounding diverges the trajectories)."""
-    from dem.reproduce import reproduce
+    from dem.bed.reproduce import reproduce
 
     text = (Path(__file__).resolve().parents[1] / "dem" / "presets" / "quick.toml").read_text()
     text = (text.replace("count = 2000", "count = 700").replace("radius_m = 0.08", "radius_m = 0.05")

@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dem.ensemble import ImpactSpec, plan_impacts, run_ensemble
-from dem.fit import fit_attenuation
-from dem.reproduce import load_preset, reproduce
+from dem.bed.ensemble import ImpactSpec, plan_impacts, run_ensemble
+from dem.bed.fit import fit_attenuation
+from dem.bed.reproduce import load_preset, reproduce
 
 D = 0.01
 G = 9.80665
@@ -173,14 +173,14 @@ def test_preset_validation(tmp_path):
 
 
 def test_dem_fit_solves_the_documented_least_squares_problem(small_run, tmp_path):
-    """``dem fit`` against an independent solution of the problem dem/fit.py documents
+    """``dem fit`` against an independent solution of the problem dem/bed/fit.py documents
     (numpy's weighted polyfit for the two power laws in log space, scipy's curve_fit for the
     Gaussian at each depth, instead of lmfit), on the run's own ensemble profiles: the same
     four parameters to the optimisers' tolerance."""
     from scipy.optimize import curve_fit
 
+    from dem.bed.fit import ensemble_profiles, load_impacts
     from dem.cli import main
-    from dem.fit import ensemble_profiles, load_impacts
 
     out, _, _ = small_run
     target = tmp_path / "refit.json"
@@ -191,7 +191,7 @@ def test_dem_fit_solves_the_documented_least_squares_problem(small_run, tmp_path
     r_max = doc["fit_ranges"]["r_tilde_max"]
     with np.load(out / "bed.npz") as z:
         d = json.loads(str(z["scene_toml"]))["particles"]["diameter_m"]
-    # the projectile is one grain's size (dem.reproduce.refit: diameter d for both)
+    # the projectile is one grain's size (dem.bed.reproduce.refit: diameter d for both)
     prof = ensemble_profiles(load_impacts(out), d, d)[doc["fit_speed_mps"]]
 
     def power_law(z, y, e):
@@ -215,7 +215,7 @@ def test_dem_fit_solves_the_documented_least_squares_problem(small_run, tmp_path
         zs.append(z)
         betas.append(b)
         berrs.append(math.sqrt(cov[1, 1]))  # (scaled by the residuals, as lmfit's)
-    # beta's power law weighted by the errors of beta (dem/fit.py's docstring)
+    # beta's power law weighted by the errors of beta (dem/bed/fit.py's docstring)
     b0, g2 = power_law(np.array(zs), np.array(betas), np.array(berrs))
     # the axis law is one linear least-squares problem: 1e-6. The betas come from nonlinear
     # fits that lmfit (leastsq, ftol 1.5e-8) stops earlier than curve_fit here, and their
@@ -246,7 +246,7 @@ def test_the_quick_presets_fit_says_it_is_no_law(small_run, capsys):
 
 
 def test_the_wall_check_names_the_bed_radius_needed(rng):
-    from dem.fit import validity_checks
+    from dem.bed.fit import validity_checks
 
     imp = synthetic_impacts(rng)
     for i in imp:
@@ -265,7 +265,7 @@ def test_the_wall_check_names_the_bed_radius_needed(rng):
 
 
 def test_combining_beds_keeps_the_scatter_between_them():
-    from dem.fit import combine_beds
+    from dem.bed.fit import combine_beds
     from labkit.attenuation import AttenuationLaw
     from labkit.model import k_from_attenuation
 

@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dem.campaign import load_campaign_preset
-from dem.layer import SURFACE_ROUGHNESS_D, footprint_for_depth, slab_bond_number
 from dem.scene import SceneError
+from dem.wetlayer.campaign import load_campaign_preset
+from dem.wetlayer.layer import SURFACE_ROUGHNESS_D, footprint_for_depth, slab_bond_number
 from labkit.attenuation import PAPER_ATTENUATION
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -200,7 +200,7 @@ def test_a_small_depth_study_runs_through_both_clis(small_study, capsys):
     assert "<th style='text-align:left'>k from the law (1 sd)</th>" in page
     assert "k from the law is " in page and "at every depth here" in page
     # k from the law per depth, as labkit computed it for that depth's layer and base
-    from dem.depth_report import depth_rows
+    from dem.wetlayer.depth_report import depth_rows
 
     rows = depth_rows(out)
     for r in rows:
@@ -214,7 +214,7 @@ def test_a_small_depth_study_runs_through_both_clis(small_study, capsys):
 def test_a_plan_stored_before_a_key_existed_resumes_only_where_it_holds_the_default():
     """The record's plan.json predates ``depths``: a resume of the same preset must not call it
     another plan, while a real change still is one (and is named)."""
-    from dem.campaign import plan_differences
+    from dem.wetlayer.campaign import plan_differences
 
     now = load_campaign_preset("wet").to_dict()
     old = json.loads(json.dumps(now))
@@ -238,7 +238,7 @@ def test_a_campaign_task_that_fails_is_listed_and_the_cli_exits_1(tmp_path, monk
     reaches the task.)"""
     from distributed import Client, LocalCluster
 
-    import dem.campaign as campaign
+    import dem.wetlayer.campaign as campaign
     from dem.cli import main as dem_main
 
     one_depth = SMALL.split("[[depth]]")[0]  # the small study's first layer, alone

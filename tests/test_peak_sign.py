@@ -7,7 +7,7 @@ and end at rest, so both lobes carry the same impulse and either may be the tall
 the downward lobe taller in 61 of the 177 records of reports/dem_wet, in 21 of the 30 of a
 3-grain layer). Read as the largest excursion of either sign, alpha_peak switched between the
 two lobes from shot to shot, and a third of the shots carried a flag that said nothing. The
-paper's DEM observable, and so k from the law, is one side: the downward peak (dem.fit), also
+paper's DEM observable, and so k from the law, is one side: the downward peak (dem.bed.fit), also
 the sign of the lab's spike (paper: "negative (downwards)").
 
 The records: 50 kS/s, 6 mm/s2 of white noise, a baseline of 4.5 m/s2, a downward half-sine of

@@ -77,7 +77,7 @@ def test_the_outcome_against_the_distance_below_the_slip_angle(record):
     assert col[far].sum() == 0 and far.sum() == 79
     # in that band, per W, one threshold on alpha_peak separates the outcomes with at most
     # one error (1, 0, 1), where ignoring the peak costs 1, 1, 2 (the downward side read)
-    from dem.campaign_report import outcome_by_distance
+    from dem.wetlayer.campaign_report import outcome_by_distance
 
     errors = []
     for W in (0.0025, 0.0069, 0.02):

@@ -1,4 +1,4 @@
-"""The simulated accelerometer (dem.sensor; issue 21, item 2): the noise and the band limit a
+"""The simulated accelerometer (dem.wetlayer.sensor; issue 21, item 2): the noise and the band limit a
 preset declares are what a control record shows, measured as a lab would measure them.
 
 References: a Butterworth low-pass of n poles has |H(f)|^2 = 1 / (1 + (f / f_c)^(2n)), so the
@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from scipy.signal import welch
 
-from dem.sensor import SensorModel, band_limited_noise, sensor_record, sensor_rng
+from dem.wetlayer.sensor import SensorModel, band_limited_noise, sensor_record, sensor_rng
 
 DEM_RATE = 5.2e4  # a DEM step on the lab's clock at the wet presets' dt: ~52 kS/s
 

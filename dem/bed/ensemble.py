@@ -1,9 +1,8 @@
 """Impact ensembles (and bed pours) on Dask: each impact is one task that starts from a settled
 bed; each bed of a several-bed run is one task too.
 
-By default a local cluster with one single-threaded worker process per CPU this process may use
-(``os.sched_getaffinity``); the parent only waits, so it does not compete with them. With
-``scheduler`` an existing Dask cluster (``tcp://host:8786``). Each result is written atomically
+The cluster is :func:`dem.cluster.dask_client`'s (a local one by default, or an existing one
+given by its ``scheduler`` address). Each result is written atomically
 to its own file, so a rerun skips the work already done, and a failed task is reported while
 the others are kept.
 """
@@ -20,10 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .files import atomic_savez
+from ..cluster import collect, dask_client
+from ..files import atomic_savez
 
-__all__ = ["ImpactSpec", "impact_task", "run_ensemble", "plan_impacts", "bed_task", "run_beds",
-           "dask_client"]
+__all__ = ["ImpactSpec", "impact_task", "run_ensemble", "plan_impacts", "bed_task", "run_beds"]
 
 
 @dataclass(frozen=True)
@@ -64,8 +63,8 @@ def impact_task(bed_path: str, scene_doc: str | None, spec: ImpactSpec, duration
     it), for time-step studies."""
     import numba
 
-    from .engine import ImpactStage, load_checkpoint, run_impact
-    from .scene import parse_scene
+    from ..engine import ImpactStage, load_checkpoint, run_impact
+    from ..scene import parse_scene
 
     numba.set_num_threads(1)
     if scene_doc is None:  # the scene the bed was made for (each bed of a run has its seed)
@@ -103,46 +102,6 @@ def _safe_task(bed_path, scene_doc, spec, duration_s, dt_s=None):
                 "traceback": traceback.format_exc()}
 
 
-@contextlib.contextmanager
-def dask_client(scheduler: str | None = None, n_workers: int | None = None):
-    """A Dask client: of an existing cluster (``scheduler``), or of a local one with one
-    single-threaded worker process per available CPU (``n_workers`` to choose)."""
-    from dask.distributed import Client, LocalCluster
-
-    from .threads import available_cpus
-
-    if scheduler:
-        client = Client(scheduler)
-        try:
-            yield client
-        finally:
-            client.close()
-        return
-    n = n_workers or available_cpus()
-    # the dashboard on a free port: two runs side by side do not fight over 8787 (and warn)
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address=":0", silence_logs=40)
-    client = Client(cluster)
-    try:
-        yield client
-    finally:
-        client.close()
-        cluster.close()
-
-
-def _collect(client, futures, desc, progress):
-    from dask.distributed import as_completed
-    from tqdm.auto import tqdm
-
-    out = []
-    bar = tqdm(total=len(futures), desc=desc, unit=desc.rstrip("s"), disable=not progress)
-    for fut in as_completed(futures):
-        out.append(fut.result())
-        bar.update()
-    bar.close()
-    return out
-
-
 def run_ensemble(bed_path, scene_doc: str, specs, duration_s: float, scheduler: str | None = None,
                  n_workers: int | None = None, progress: bool = True,
                  dt_s: float | None = None, client=None, jobs=None) -> dict:
@@ -162,17 +121,17 @@ def run_ensemble(bed_path, scene_doc: str, specs, duration_s: float, scheduler: 
         futures = [cl.submit(_safe_task, str(b), scene_doc, s, duration_s, dt_s, pure=False,
                              key=f"impact-{Path(s.path).parent.name}-{Path(s.path).stem}")
                    for b, s in todo]
-        for r in _collect(cl, futures, "impacts", progress):
+        for r in collect(cl, futures, "impacts", progress):
             (out["done"] if r["ok"] else out["failed"]).append(r)
     return out
 
 
 def bed_task(doc_json: str, rep: dict, out_dir: str, seed: int) -> dict:
-    """Pour, relax and run free one bed (dem.reproduce.prepare_bed) with particles.seed =
+    """Pour, relax and run free one bed (:func:`dem.bed.prepare.prepare_bed`) with particles.seed =
     ``seed``, on one thread (a Dask worker's); writes ``out_dir/bed.npz`` atomically."""
     import numba
 
-    from .reproduce import prepare_bed
+    from .prepare import prepare_bed
 
     numba.set_num_threads(1)
     doc = json.loads(doc_json)
@@ -200,6 +159,6 @@ def run_beds(doc: dict, rep: dict, bed_dirs, seeds, client, progress: bool = Tru
     text = json.dumps(doc)
     futures = [client.submit(bed_task, text, rep, str(d), int(s), pure=False,
                              key=f"bed-{d.name}") for d, s in todo]
-    for r in _collect(client, futures, "beds", progress):
+    for r in collect(client, futures, "beds", progress):
         (out["done"] if r["ok"] else out["failed"]).append(r)
     return out

@@ -1,4 +1,4 @@
-"""Attenuation fits (paper, Eqs. alpha_peak(Z), beta(Z), alpha_peak(Z,r)) with lmfit.
+"""Attenuation fits with lmfit: the paper's alpha_peak(Z), beta(Z) and alpha_peak(Z, r).
 
 From an ensemble of impacts: per speed, the mean and standard error over the impacts of
 alpha~(r~, z~) = alpha_peak(r, z) / (V / T), T = sqrt(D / g) (paper, Eq.
@@ -349,7 +349,7 @@ def combine_beds(laws, names=None):
     meta = dict(laws[0].meta)
     meta.update({
         "n_beds": n, "combination": "mean of per-bed fits; covariance = fit errors + scatter "
-        "between beds (dem.fit.combine_beds)",
+        "between beds (dem.bed.fit.combine_beds)",
         "covariance_components": {"order": list(PARAM_NAMES), "fit": c_fit.tolist(),
                                   "beds": c_beds.tolist()},
         "per_bed": [{"bed": nm, **{p: {"value": float(law.values[i]),

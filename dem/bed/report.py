@@ -1,4 +1,4 @@
-"""Figures and a report page for a reproduced DEM ensemble (the paper's Figs. 3a-c, 2b)."""
+"""Figures and a report page for a reproduced DEM ensemble: the paper's Figures 3a-c and 2b."""
 
 from __future__ import annotations
 
@@ -185,7 +185,7 @@ def write_dem_report(run_dir, report_dir, summary: dict) -> Path:
             f"<p>Scatter between beds (sample sd): " + ", ".join(
                 f"{k} {v:.3g}" for k, v in sd.items()) + f"; k scatters by {np.std(kb, ddof=1):.4f}"
             f". The combined law is the mean of the per-bed fits; its covariance is the fits' "
-            "own errors plus the scatter between beds beyond them (dem.fit.combine_beds). Of k's "
+            "own errors plus the scatter between beds beyond them (dem.bed.fit.combine_beds). Of k's "
             f"variance, {comp.get('fit', float('nan')):.0%} comes from the fits' errors and "
             f"{comp.get('beds', float('nan')):.0%} from the scatter between beds. With "
             f"{len(per_bed)} beds that scatter is known with {len(per_bed) - 1} degrees of "

@@ -22,14 +22,13 @@ from pathlib import Path
 import numba
 import numpy as np
 
-from . import __version__
-from .engine import Simulation, run_pour, save_checkpoint
+from .. import __version__
+from ..scene import SceneError, parse_scene
 from .ensemble import plan_impacts, run_ensemble
 from .fit import fit_attenuation, load_impacts, validity_checks
-from .run import initial_state
-from .scene import PourStage, SceneError, parse_scene
+from .prepare import prepare_bed
 
-__all__ = ["load_preset", "prepare_bed", "reproduce", "refit", "PRESETS", "SMOKE_TEST_NOTE"]
+__all__ = ["load_preset", "reproduce", "refit", "PRESETS", "SMOKE_TEST_NOTE"]
 
 #: What the output of a smoke-test preset says.
 SMOKE_TEST_NOTE = ("a smoke test, not a law: this preset checks the pipeline end to end on a bed "
@@ -69,77 +68,19 @@ def load_preset(preset) -> tuple[dict, dict, str]:
     return doc, rep, name
 
 
-def prepare_bed(doc: dict, rep: dict, out_dir, progress: bool = True,
-                threads: int | None = None) -> tuple[Path, dict]:
-    """Pour (soft), relax (stiff + drag), run free; checkpoint ``bed.npz`` in ``out_dir``.
-
-    The pour's time step is ``pour_dt_fraction`` of the soft contact time (0.1 in the presets:
-    the bed's packing-fraction profile matches that of a pour at t_c / 33 to +/- 0.005 and its
-    surface to 0.03 d, in a third of the time; reports/accuracy_cost, bed preparation)."""
-    out = Path(out_dir)
-    path = out / "bed.npz"
-    info_path = out / "bed.json"
-    if path.exists():
-        return path, json.loads(info_path.read_text()) if info_path.exists() else {}
-    out.mkdir(parents=True, exist_ok=True)
-    soft = json.loads(json.dumps(doc))
-    soft["contact"] = {**soft["contact"], "stiffness_Npm": rep["pour_stiffness_Npm"],
-                       "restitution": rep["pour_restitution"]}
-    soft["time"] = {"dt_fraction": rep["pour_dt_fraction"], "max_speed_mps": 5.0}
-    soft.pop("probes", None)
-    sc_soft = parse_scene(soft, json.dumps(soft))
-    t0 = time.perf_counter()
-    sim = Simulation(sc_soft, initial_state(sc_soft, spacing=1.05), threads=threads)
-    pour = run_pour(sim, PourStage(ke_threshold_J=rep["pour_ke_threshold_J"],
-                                   max_time_s=rep["pour_max_time_s"],
-                                   min_time_s=rep["pour_min_time_s"],
-                                   relax_damping_kgps=rep["pour_drag_kgps"]), progress)
-    return relax_bed(sim.state, doc, rep, out, progress, t0, {"pour": pour}, threads)
-
-
-def relax_bed(state, doc: dict, rep: dict, out_dir, progress: bool = True,
-              t0: float | None = None, info: dict | None = None,
-              threads: int | None = None) -> tuple[Path, dict]:
-    """Relax a bed with the scene's own (stiff) law and viscous drag, then run it free
-    (docs/lammps_reference.md: a bed settled with another stiffness "pops" otherwise); checkpoint
-    ``bed.npz`` in ``out_dir`` for the full scene (with probes), which the impacts load.
-    Also used to carry a bed over to another stiffness."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter() if t0 is None else t0
-    stiff = {k: v for k, v in doc.items() if k != "probes"}
-    sc = parse_scene(stiff, json.dumps(stiff))
-    sim2 = Simulation(sc, state, threads=threads)
-    relax = run_pour(sim2, PourStage(ke_threshold_J=1e-30, max_time_s=rep["relax_time_s"],
-                                     min_time_s=rep["relax_time_s"],
-                                     relax_damping_kgps=rep["relax_drag_kgps"]), progress)
-    free = run_pour(sim2, PourStage(ke_threshold_J=1e-30, max_time_s=rep["free_time_s"],
-                                    min_time_s=rep["free_time_s"]), progress)
-    e = sim2.energies()
-    bed = sim2.state
-    info = {**(info or {}), "relax": relax, "free": free, "wall_s": time.perf_counter() - t0,
-            "kinetic_J": e["kinetic_J"], "n": int(bed.n),
-            "top_z_m": float((bed.x[:, 2] + bed.r).max())}
-    full = parse_scene(doc, json.dumps(doc))
-    sim_full = Simulation(full, bed, dt=sim2.dt, threads=threads)
-    path = out / "bed.npz"
-    save_checkpoint(path, sim_full, {"note": "settled bed", "bed": info, "reproduce": rep})
-    (out / "bed.json").write_text(json.dumps(info, indent=2, default=float))
-    return path, info
-
-
 def reproduce(preset, out_dir, scheduler: str | None = None, n_workers: int | None = None,
               progress: bool = True, report_dir=None, beds: int = 1) -> dict:
     """Run (or resume) a preset end to end; returns a summary and writes the report.
 
     ``beds`` > 1: that many independent beds (bed k poured with particles.seed + k, its impact
     points drawn from their own stream), each in ``out_dir/bed_KK/`` with its impacts and its
-    own fit; the combined law (:func:`dem.fit.combine_beds`: the mean of the per-bed fits, its
+    own fit; the combined law (:func:`dem.bed.fit.combine_beds`: the mean of the per-bed fits, its
     covariance the fits' errors plus the scatter between beds) goes to
     ``out_dir/attenuation.json``. The beds are poured as Dask tasks, one thread each; with one
     bed the pour runs in this process, on every available CPU.
     """
-    from .ensemble import dask_client, run_beds
+    from ..cluster import dask_client
+    from .ensemble import run_beds
 
     if not isinstance(beds, int) or beds < 1:
         raise ValueError(f"beds: expected an integer >= 1, got {beds!r}")
@@ -220,7 +161,7 @@ def k_lab_summary(attenuation_path) -> dict:
 
 def refit_beds(run_dir, bed_dirs, rep: dict | None = None, doc: dict | None = None) -> dict:
     """Fit each bed of a several-bed run (its own attenuation.json) and combine them into
-    ``run_dir/attenuation.json`` (:func:`dem.fit.combine_beds`)."""
+    ``run_dir/attenuation.json`` (:func:`dem.bed.fit.combine_beds`)."""
     from labkit.attenuation import AttenuationLaw
 
     from .fit import combine_beds

@@ -4,8 +4,8 @@ Dask tasks and written as a campaign folder in the lab's raw-data format, for ``
 
 What it does, per water content W and realisation (seed) of the plan:
 
-1. prepare the layer (:func:`dem.layer.prepare_layer`) and tilt it at ``tilt_rate_deg_per_s``
-   until it slips (:func:`dem.layer.tilt_test`): the slip angle is one row of ``theta_m.csv``
+1. prepare the layer (:func:`dem.wetlayer.layer.prepare_layer`) and tilt it at ``tilt_rate_deg_per_s``
+   until it slips (:func:`dem.wetlayer.layer.tilt_test`): the slip angle is one row of ``theta_m.csv``
    (the lab's tilt test); on the way up, a checkpoint every ``checkpoint_step_deg``;
 2. impacts on that layer, each from the checkpoint of an angle ``shot_gap_deg`` to
    ``shot_span_deg`` below the layer's own slip angle (the lab shoots a standing layer), at a
@@ -13,9 +13,9 @@ What it does, per water content W and realisation (seed) of the plan:
    ``speed_cv``, redrawn above ``speed_max_mps``; or log-uniform between ``speed_min_mps`` and
    ``speed_max_mps``, optionally ``stratified`` with the angles; or a grid of
    ``grid_gap_deg`` x ``grid_speed_mps``); each one row of ``runs.csv`` and one waveform (the
-   base accelerometer through the preset's ``[sensor]``, :mod:`dem.sensor`, on the lab's
+   base accelerometer through the preset's ``[sensor]``, :mod:`dem.wetlayer.sensor`, on the lab's
    clock, its baseline recorded once the layer is quiet at the angle:
-   :func:`dem.layer.impact_shot`) with its outcome (crater / collapse) from the layer's motion;
+   :func:`dem.wetlayer.layer.impact_shot`) with its outcome (crater / collapse) from the layer's motion;
    ``campaign.toml`` declares labkit's pulse and search windows (``pulse_window_tc`` contact
    times of the projectile on a grain) so that alpha_peak is the impact's;
 3. controls (the same projectile placed at rest at the angle of impacts on the same layer,
@@ -44,8 +44,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ..files import atomic_json, atomic_write_text
+from ..scene import SceneError
 from . import wet
-from .files import atomic_json, atomic_write_text
 from .layer import (
     LAB_RATE_HZ,
     LayerSpec,
@@ -55,7 +56,6 @@ from .layer import (
     projectile_contact_time,
     tilt_test,
 )
-from .scene import SceneError
 from .sensor import SensorModel
 
 __all__ = ["CampaignPlan", "load_campaign_preset", "plan_shots", "run_campaign",
@@ -101,10 +101,10 @@ class CampaignPlan:
     grid_gap_deg: tuple = ()
     grid_speed_mps: tuple = ()
     #: labkit's pulse and search windows, in the projectile's contact times on the lab's clock
-    #: (dem.layer.projectile_contact_time), written to campaign.toml's [reduction]; 0: none
+    #: (dem.wetlayer.layer.projectile_contact_time), written to campaign.toml's [reduction]; 0: none
     pulse_window_tc: float = 0.0
     layer: tuple = ()
-    #: the [sensor] table (dem.sensor.SensorModel); empty: the DEM's record without a sensor
+    #: the [sensor] table (dem.wetlayer.sensor.SensorModel); empty: the DEM's record without a sensor
     sensor: tuple = ()
     #: a depth study: the preset's [[depth]] tables, each a layer (thickness_d, its base,
     #: its Bond number: [layer] keys) and optionally its own seeds, shots_per_layer and
@@ -364,7 +364,8 @@ def _holds(impacts: list[dict]) -> dict | None:
     rec = [s for s in impacts if s.get("hold_s") is not None]
     if not rec:
         return None
-    longest = max(rec, key=lambda s: s["hold_s"])
+    # ties (holds are whole windows) go to the first run_id, not to whichever task ended first
+    longest = min(rec, key=lambda s: (-s["hold_s"], s["run_id"]))
     return {"recorded": len(rec), "impacts": len(impacts),
             "creep_s": min(s["creep_s"] for s in rec), "quiet_sigma": rec[0]["quiet_sigma"],
             "held_longer": sorted(s["run_id"] for s in rec if s["hold_s"] > s["creep_s"]),
@@ -483,10 +484,10 @@ def _campaign_toml(plan: CampaignPlan, preset_name: str, shots: list[dict],
         "# them down (a negative lobe), then the beads push them back up (positive). Both lobes",
         "# carry the same impulse (the grains start and end at rest), so either may be the",
         "# larger: read on one side, the downward one, the observable of the attenuation law",
-        "# and so of k from the law (dem.fit: the downward peak, as the paper's DEM) and the",
+        "# and so of k from the law (dem.bed.fit: the downward peak, as the paper's DEM) and the",
         "# sign of the lab's spike; [reduction] peak_sign = 'declared'",
         'polarity = "negative"',
-        f"# the sensor (dem.sensor): {sensor.describe()}" if sensor else
+        f"# the sensor (dem.wetlayer.sensor): {sensor.describe()}" if sensor else
         "# no sensor model: the DEM's record, noise-free, sampled on the lab's clock",
         "",
     ]
@@ -567,7 +568,7 @@ def run_campaign(preset, out_dir, scheduler: str | None = None, n_workers: int |
     campaign files, which say how many shots they hold."""
     import contextlib
 
-    from .ensemble import dask_client
+    from ..cluster import dask_client
 
     plan = load_campaign_preset(preset)
     preset_name = str(preset) if str(preset) in CAMPAIGN_PRESETS else Path(preset).stem
@@ -621,7 +622,7 @@ def _run_depths(plan: CampaignPlan, preset_name: str, out: Path, cl, progress: b
 
 def _run_plan(plan: CampaignPlan, preset_name: str, out: Path, cl, progress: bool) -> dict:
     """One campaign (one layer geometry) into ``out`` on the client ``cl``."""
-    from .ensemble import _collect
+    from ..cluster import collect
 
     (out / "dem" / "shots").mkdir(parents=True, exist_ok=True)
     (out / "waveforms").mkdir(parents=True, exist_ok=True)
@@ -646,7 +647,7 @@ def _run_plan(plan: CampaignPlan, preset_name: str, out: Path, cl, progress: boo
             else:
                 todo.append(cl.submit(_safe, layer_task, plan_d, W, seed, str(ld),
                                       pure=False, key=f"layer-{out.name}-W{W:g}-s{seed}"))
-    for r in _collect(cl, todo, "layers", progress):
+    for r in collect(cl, todo, "layers", progress):
         (tilts if r.pop("ok") else failed).append(r)
     # 2. shots, controls and the rate checks
     shots, todo = [], []
@@ -671,7 +672,7 @@ def _run_plan(plan: CampaignPlan, preset_name: str, out: Path, cl, progress: boo
                 todo.append(cl.submit(_safe, rate_task, plan_d, t["W"], t["seed"], str(ld),
                                       plan.rate_check_deg_per_s, pure=False,
                                       key=f"rate-{out.name}-W{t['W']:g}"))
-    for r in _collect(cl, todo, "tasks", progress):
+    for r in collect(cl, todo, "tasks", progress):
         if not r.pop("ok"):
             failed.append(r)
         elif "run_id" in r:

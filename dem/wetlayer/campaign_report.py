@@ -25,9 +25,9 @@ from scipy.constants import g as STANDARD_GRAVITY_MPS2  # noqa: E402
 
 from labkit.model import collapse_margin  # noqa: E402
 
-from .files import atomic_write_text  # noqa: E402
-from .state import FIXED  # noqa: E402
-from .threads import cpu_model  # noqa: E402
+from ..files import atomic_write_text  # noqa: E402
+from ..state import FIXED  # noqa: E402
+from ..threads import cpu_model  # noqa: E402
 
 __all__ = ["write_campaign_report", "slide_against_motion", "PAPER_THETA_M"]
 
@@ -566,13 +566,13 @@ def _criteria_html(labkit_report, sm) -> str:
 
 
 def write_campaign_report(campaign_dir, report_dir, labkit_report=None) -> Path:
-    """Figures and ``index.html`` for a campaign folder written by :func:`dem.campaign
-    .run_campaign`; ``labkit_report``: the folder of ``labkit report`` on it (for its k)."""
+    """Figures and ``index.html`` for one campaign folder written by :func:`dem.wetlayer.campaign
+    .run_campaign`; ``labkit_report``: the folder of ``labkit report`` on it (for its k). A depth
+    study's page is :func:`dem.wetlayer.report.write_report`'s."""
     campaign = Path(campaign_dir)
-    if (campaign / "depth_study.json").exists():  # a depth study: its page, and each depth's
-        from .depth_report import write_depth_report
-
-        return write_depth_report(campaign, report_dir)
+    if (campaign / "depth_study.json").exists():
+        raise ValueError(f"{campaign}: a depth study, not one campaign: its page is "
+                         "dem.wetlayer.report.write_report's (dem campaign-report)")
     out = Path(report_dir)
     out.mkdir(parents=True, exist_ok=True)
     summary = json.loads((campaign / "dem" / "summary.json").read_text())

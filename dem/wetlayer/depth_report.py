@@ -1,7 +1,7 @@
 """The depth study's report: k from the shots against k from the attenuation law as the layer
 deepens, the outcomes per depth, the cost of each depth.
 
-Each depth of a ``wet_depth`` study (:func:`dem.campaign.run_campaign` with [[depth]] tables)
+Each depth of a ``wet_depth`` study (:func:`dem.wetlayer.campaign.run_campaign` with [[depth]] tables)
 is a campaign folder of its own, read by ``labkit report`` as a lab's; this page reads each
 depth's labkit ``k.json`` and ``shots.csv`` (files, not an import: ``DEPTH/labkit`` by
 default), builds each depth's own campaign page beside it, and puts the depths side by side.
@@ -21,6 +21,8 @@ import numpy as np  # noqa: E402
 
 from labkit.model import collapse_margin  # noqa: E402
 
+from ..files import atomic_write_text  # noqa: E402
+from ..threads import cpu_model  # noqa: E402
 from .campaign_report import (  # noqa: E402
     RHO,
     RHO_PEAK,
@@ -35,8 +37,6 @@ from .campaign_report import (  # noqa: E402
     slide_against_motion,
     write_campaign_report,
 )
-from .files import atomic_write_text  # noqa: E402
-from .threads import cpu_model  # noqa: E402
 
 __all__ = ["write_depth_report", "depth_rows"]
 
@@ -320,7 +320,7 @@ def write_depth_report(study_dir, report_dir) -> Path:
             "footprint grows with the profile's width at its base, so the profile's mean over "
             "the base hardly changes (k falls with depth only on a base of fixed size; the "
             "lab's is small because its base, 245 x 370 grains, is three times wider than its "
-            "profile needs at 70 grains: dem.layer.footprint_for_depth gives 80).")
+            "profile needs at 70 grains: dem.wetlayer.layer.footprint_for_depth gives 80).")
     links = " &middot; ".join(f"<a href='{r['folder']}/index.html'>{r['folder']}</a>"
                               for r in rows)
     page = f"""<!DOCTYPE html><html><head><meta charset='utf-8'>

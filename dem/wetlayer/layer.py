@@ -5,7 +5,7 @@ The set-up (what the lab does, at DEM scale; see :class:`LayerSpec` for every nu
 
 - a layer of frictional grains (d = 10 mm, 1 g, 20 % dispersion) on a base of glued beads
   (fixed particles, the lab's roughened base), poured dry into a box and then wetted: bridges
-  of the volume :func:`dem.wet.bridge_volume` gives for its water content W, between every
+  of the volume :func:`dem.wetlayer.wet.bridge_volume` gives for its water content W, between every
   pair within the rupture distance (``bridge_formation = "reach"``, the default) or, as the
   wet campaign presets have it, at every contact, each then holding until its grains part
   beyond the rupture distance (``"contact"``, Lian et al. 1993) (a dry pour, then bridges
@@ -41,16 +41,16 @@ from pathlib import Path
 
 import numpy as np
 
+from ..checkpoint import load_checkpoint, save_checkpoint
+from ..files import atomic_savez
+from ..geometry import rough_base_positions, touch_height
+from ..run import initial_state
+from ..scene import PourStage, TiltStage, parse_scene
+from ..simulation import Simulation
+from ..stages import run_pour, run_tilt, tilted_gravity
+from ..state import FIXED, PROJECTILE, State
 from . import wet
-from .checkpoint import load_checkpoint, save_checkpoint
-from .files import atomic_savez
-from .geometry import rough_base_positions, touch_height
-from .run import initial_state
-from .scene import PourStage, TiltStage, parse_scene
 from .sensor import SensorModel, sensor_record, sensor_rng
-from .simulation import Simulation
-from .stages import run_pour, run_tilt, tilted_gravity
-from .state import FIXED, PROJECTILE, State
 
 __all__ = ["LayerSpec", "pour_doc", "layer_doc", "prepare_layer", "tilt_test", "impact_shot",
            "lab_time_scale", "lab_record", "baseline_departure", "projectile_contact_time",
@@ -117,7 +117,7 @@ def footprint_for_depth(thickness_d: float, beta0: float, gamma2: float,
     """The side [d] of a square layer whose side walls lie where the attenuation law's
     Gaussian profile at the layer's base, exp(-beta r~^2) with beta = beta0 Z~^-gamma2 (paper,
     Eq. 4; Z~ the measured thickness in grains: nominal + :data:`SURFACE_ROUGHNESS_D`), has
-    fallen to ``wall_amplitude`` of its axis value (dem.fit's ``wall`` check, 20 %), rounded
+    fallen to ``wall_amplitude`` of its axis value (dem.bed.fit's ``wall`` check, 20 %), rounded
     up to whole grains: k from the law then integrates a profile that fits inside the base."""
     if not thickness_d > 0 or not beta0 > 0 or not 0 < wall_amplitude < 1:
         raise ValueError("need thickness_d > 0 [d], beta0 > 0 and 0 < wall_amplitude < 1")
@@ -397,7 +397,7 @@ def impact_shot(spec: LayerSpec, layer_path, out_path, theta_deg: float, speed_m
     grains within 2 d of the axis through the impact point and within 1.5 d above the glued
     beads, every step [m/s2] (the paper's DEM observable at the base; the lab's sensor sits
     under the base's centre). The record a lab would have of it, on the lab's clock
-    (``t_lab_s``, ``accel_lab_mps2``): through ``sensor`` (:class:`dem.sensor.SensorModel`:
+    (``t_lab_s``, ``accel_lab_mps2``): through ``sensor`` (:class:`dem.wetlayer.sensor.SensorModel`:
     band limit, sampling at its rate, noise seeded by ``sensor_key``), or without one the
     DEM's record sampled at ``rate_hz`` (:func:`lab_record`); the quiet test of step 2 reads
     that record, as labkit will. Written with the grains' positions before and after and the
@@ -521,7 +521,7 @@ def projectile_contact_time(spec: LayerSpec, projectile_mass_kg: float) -> float
     damped linear spring's t_c = pi / sqrt(k/m* - (eta / 2 m*)^2), m* = m_p m_g / (m_p + m_g)
     (dem.contact.hooke_contact_time). The time scale of the impact's pulse; the campaign sets
     labkit's pulse and search windows from it."""
-    from .contact import hooke_contact_time
+    from ..contact import hooke_contact_time
 
     m_star = projectile_mass_kg * spec.mass_kg / (projectile_mass_kg + spec.mass_kg)
     return hooke_contact_time(spec.kn_Npm, m_star, spec.restitution)

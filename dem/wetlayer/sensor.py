@@ -1,14 +1,14 @@
 """The simulated accelerometer: what a lab's sensor and recorder make of the base's motion.
 
 The DEM gives the base's contact acceleration at every step, free of noise and of any band
-limit (:func:`dem.layer.impact_shot` records it). A lab record is neither: it is the motion
+limit (:func:`dem.wetlayer.layer.impact_shot` records it). A lab record is neither: it is the motion
 seen through a sensor of finite bandwidth (its mount's resonance, the recorder's anti-alias
 filter) and sampled with electronic noise. :class:`SensorModel` declares those three things
 and :func:`sensor_record` applies them, so that a simulated record carries noise, a band limit
 and a sampling rate as a lab's does and labkit's flags and SNR mean on it what they mean on a
 lab record.
 
-The chain, on the lab's clock (t_lab = t_dem sqrt(D_lab / D_dem), dem.layer.lab_time_scale):
+The chain, on the lab's clock (t_lab = t_dem sqrt(D_lab / D_dem), dem.wetlayer.layer.lab_time_scale):
 
 1. the DEM's record at its own rate (one sample a step), through a causal Butterworth
    low-pass of ``order`` poles at ``cutoff_hz`` (a real sensor responds after the motion,
