@@ -60,10 +60,20 @@ def k_shots_text(fit: ShotFit) -> str:
         return (f"{_g(fit.k_low)} < k < {_g(fit.k_high)} ({lvl}; 95 %: {_g(fit.k95[0])} - "
                 f"{_g(fit.k95[1])}{over}), a bound: the {fit.n} outcomes are perfectly "
                 f"separated (every k in {_g(fit.k_separating[0])} - "
-                f"{_g(fit.k_separating[1])} classifies them all at theta_m = "
-                f"{fit.theta_m_deg:.4g} deg), so the scatter and k cannot be fitted")
+                f"{_g(fit.k_separating[1])} classifies them all {separating_at(fit)}), so "
+                "the scatter and k cannot be fitted")
     return (f"{_g(fit.k)}, {lvl} interval {_g(fit.k_low)} - {_g(fit.k_high)} "
             f"(maximum likelihood, n = {fit.n}; threshold scatter s = {_g(fit.s_mps2)} m/s2)")
+
+
+def separating_at(fit: ShotFit, html: bool = False) -> str:
+    """Where the separating range holds, in words: at the one theta_m of the fit, or at each
+    shot's own theta_m (interpolated in W), whose mean the fit reports."""
+    name = "&theta;<sub>m</sub>" if html else "theta_m"
+    if fit.theta_m_per_shot:
+        return (f"at each shot's own {name}, interpolated in W (their mean "
+                f"{fit.theta_m_deg:.4g} deg)")
+    return f"at {name} = {fit.theta_m_deg:.4g} deg"
 
 
 def conditions_table(shots: pd.DataFrame) -> pd.DataFrame:

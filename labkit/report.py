@@ -22,7 +22,7 @@ import numpy as np
 import pandas as pd
 
 from . import __version__
-from .analysis import AIC_INDISTINCT, Analysis, json_safe, k_shots_text
+from .analysis import AIC_INDISTINCT, Analysis, json_safe, k_shots_text, separating_at
 from .atomic import atomic_write_text
 from .figures import (
     alpha_theta_diagram,
@@ -210,10 +210,11 @@ def _bound_caption(fit) -> str:
         return ""
     lo, hi = fit.k_separating
     return (f" The hatched band spans the {fit.level:.0%} bound on k, {readable(fit.k_low)} - "
-            f"{readable(fit.k_high)}: the likelihood integrated over the threshold's scatter and "
-            "over &theta;<sub>m</sub>'s uncertainty. The separating range "
+            f"{readable(fit.k_high)}: the likelihood integrated over the threshold's scatter"
+            + (" and over &theta;<sub>m</sub>'s uncertainty" if "theta_m" in fit.interval_method
+               else "") + ". The separating range "
             f"{readable(lo)} - {readable(hi)} in the text is the k that classifies every shot "
-            f"right at &theta;<sub>m</sub> = {fit.theta_m_deg:.4g} deg exactly; the two need not "
+            f"right {separating_at(fit, html=True)}, taken as exact; the two need not "
             "coincide.")
 
 

@@ -97,3 +97,16 @@ def test_a_separated_bound_says_at_which_theta_m():
     assert "at theta_m = 68.4 deg" in text and "over theta_m's uncertainty too" in text
     fit = fit_k_from_shots(a, th, col, 68.4)
     assert "uncertainty" not in k_shots_text(fit)
+    # each shot at its own theta_m (interpolated in W): the range holds at those, not at their
+    # mean (a simulated campaign of two W, 36.3 and 54.3 deg, printed "at theta_m = 45.27 deg")
+    tm = np.array([68.4, 68.4, 70.0, 70.0] * 2)
+    fit = fit_k_from_shots(a, th, col, tm)
+    assert fit.status == "separated" and fit.theta_m_per_shot
+    text = k_shots_text(fit)
+    assert "at each shot's own theta_m, interpolated in W (their mean 69.2 deg)" in text
+    assert "at theta_m =" not in text
+    from labkit.report import _bound_caption
+
+    cap = _bound_caption(fit)
+    assert "each shot's own &theta;<sub>m</sub>" in cap and "uncertainty" not in cap
+    assert not fit_k_from_shots(a, th, col, np.full(8, 68.4)).theta_m_per_shot

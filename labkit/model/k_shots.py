@@ -46,7 +46,9 @@ class ShotFit:
     corr_logk_logs: float = float("nan")
     misclassification_rate: float = float("nan")
     loglike: float = float("nan")
-    theta_m_deg: float = float("nan")
+    theta_m_deg: float = float("nan")  # the mean of the shots' theta_m where each has its own
+    #: each shot has its own theta_m (interpolated in W); theta_m_deg is then their mean
+    theta_m_per_shot: bool = False
     k_separating: tuple = (float("nan"), float("nan"))
     k_median: float = float("nan")
     level: float = ONE_SIGMA
@@ -232,9 +234,10 @@ def fit_k_from_shots(alpha_peak_mps2, theta_deg, collapse, theta_m_deg,
     tm = np.broadcast_to(np.asarray(theta_m_deg, float), a.shape)
     n, nc = len(a), int(y.sum())
     tm_report = float(np.mean(tm)) if n else float("nan")
+    per_shot = bool(np.ndim(theta_m_deg) > 0 and n and np.ptp(tm) > 0)
     if n < 3:
         return ShotFit("too_few", f"{n} shots: at least 3 are needed", n, nc,
-                       theta_m_deg=tm_report)
+                       theta_m_deg=tm_report, theta_m_per_shot=per_shot)
     m = collapse_margin(th, tm, g)
     lo, hi = _separating_interval(a, m, y)
     post = shot_likelihood_k(a, th, y, theta_m_deg, g, theta_m_err_deg)
@@ -248,7 +251,7 @@ def fit_k_from_shots(alpha_peak_mps2, theta_deg, collapse, theta_m_deg,
     k95 = (_quantile(post["k"], post["weight"], 0.025),
            _quantile(post["k"], post["weight"], 0.975))
     common = dict(k_low=k_low, k_high=k_high, k_median=k_med, level=level,
-                  interval_method=method, theta_m_deg=tm_report)
+                  interval_method=method, theta_m_deg=tm_report, theta_m_per_shot=per_shot)
     if nc == 0 or nc == n:
         word = "crater" if nc == 0 else "collapse"
         if nc == 0:  # every shot held: k is bounded above
