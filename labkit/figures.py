@@ -198,8 +198,11 @@ def waveform_figure(examples: list, max_panels: int = 4, window_ms: tuple = (-3.
     window_ms : (float, float)
         Time window around the onset [ms].
     """
+    if not examples:  # an empty frame would look like a record with nothing in it
+        raise ValueError("waveform_figure: no example shots to draw (labkit.campaign"
+                         ".ingest_campaign keeps them with keep_examples > 0)")
     examples = examples[:max_panels]
-    n = max(1, len(examples))
+    n = len(examples)
     ncol = 2 if n > 1 else 1
     nrow = (n + ncol - 1) // ncol
     fig, axes = plt.subplots(nrow, ncol, figsize=(5.5 * ncol, 2.6 * nrow), squeeze=False)

@@ -278,3 +278,30 @@ def test_a_bound_says_what_its_band_is(tmp_path):
     assert "need not coincide" in text
     assert "one side only" in _bound_caption(ShotFit("one_class", "", 5, 0))
     assert _bound_caption(ShotFit("fit", "", 50, 20)) == ""
+
+
+def test_waveform_figure_refuses_nothing_to_draw_and_draws_each_example():
+    """An ingest without kept examples (keep_examples = 0, the default) gave an empty frame with
+    axes 0-1 that looked like a figure; now a message says why. Two examples: two panels, each
+    with both axis labels and the record drawn."""
+    import matplotlib.pyplot as plt
+    from obspy import Trace
+
+    from labkit.figures import waveform_figure
+    from labkit.reduce import reduce_trace
+    from labkit.synth import SynthConfig, synth_waveform
+
+    with pytest.raises(ValueError, match="keep_examples"):
+        waveform_figure([])
+    cfg = SynthConfig()
+    rng = np.random.default_rng(0)
+    ex = []
+    for rid, a in (("A", 5.0), ("B", 9.0)):
+        t, x = synth_waveform(a, 0.02, cfg, rng)
+        tr = Trace(x, header={"sampling_rate": cfg.sampling_rate_hz})
+        ex.append((rid, tr, reduce_trace(tr), "crater"))
+    fig = waveform_figure(ex)
+    drawn = [ax for ax in fig.axes if ax.lines]
+    assert len(drawn) == 2
+    assert all(ax.get_xlabel() and ax.get_ylabel() for ax in drawn)
+    plt.close(fig)
