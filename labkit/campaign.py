@@ -100,7 +100,7 @@ def _manifest_row(input_, kind, status, reason="", run_id="", line=None):
 
 def ingest_campaign(root, *, reduction: dict | None = None, progress: bool = True,
                     keep_examples: int = 0, workers: int | None = None,
-                    data_roots=()) -> IngestResult:
+                    data_roots=(), criteria_features: bool = True) -> IngestResult:
     """Read, check and reduce every shot of the campaign folder ``root``.
 
     Parameters
@@ -123,6 +123,12 @@ def ingest_campaign(root, *, reduction: dict | None = None, progress: bool = Tru
         self-contained by default: a waveform path that resolves outside the campaign folder
         (``../x.csv``, an absolute path, a symbolic link that points out) is rejected with its
         run_id and line, and nothing outside is opened.
+    criteria_features : bool
+        Tabulate each accepted shot's pulse features for the criteria
+        (:func:`labkit.model.pulse_features`: the Newmark slide and the impulse above 96
+        levels, Arias intensity) in the workers, from the record they reduced, into
+        ``pulses``. False where nothing compares criteria (``labkit ingest``): ``pulses`` is
+        then empty.
 
     Returns
     -------
@@ -166,7 +172,7 @@ def ingest_campaign(root, *, reduction: dict | None = None, progress: bool = Tru
                                       str(v), line=v.line))
 
     roots = [root.resolve()] + [Path(d).resolve() for d in (data_roots or ())]
-    tasks = [(str(root), run._asdict(), setup, params, roots) for run in
+    tasks = [(str(root), run._asdict(), setup, params, roots, criteria_features) for run in
              camp.runs.itertuples(index=False)]
     referenced = {os.path.abspath(root / t[1]["waveform"]) for t in tasks}
     n_workers = _n_workers(workers, len(tasks))
@@ -265,7 +271,7 @@ def _text(v) -> str:
 
 def _reduce_one(task):
     """Read, check and reduce one run-sheet row: (shot row or None, manifest row)."""
-    root, run, setup, params, roots = task
+    root, run, setup, params, roots, with_features = task
     root = Path(root)
     rel = Path(run["waveform"])
     try:
@@ -313,7 +319,7 @@ def _reduce_one(task):
     }
     pulse = res.extra.pop("pulse_mps2", None)
     feats = (pulse_features(pulse, tr.stats.sampling_rate, setup.gravity_mps2)
-             if pulse is not None and len(pulse) else None)
+             if with_features and pulse is not None and len(pulse) else None)
     if feats is not None:  # the peak criterion reads alpha_peak as the reduction picked it
         feats.alpha_peak_mps2 = res.alpha_peak_mps2
     if row["exclude"]:

@@ -443,8 +443,9 @@ def _cmd_ingest(a) -> int:
     from .campaign import ingest_campaign, late_peak_lines, write_ingest
 
     t0 = time.perf_counter()
+    # shots.csv and the manifest only: the criteria's pulse features are not tabulated
     res = ingest_campaign(a.campaign, reduction=_reduction_overrides(a), progress=not a.quiet,
-                          data_roots=a.data_root)
+                          data_roots=a.data_root, criteria_features=False)
     paths = write_ingest(res, a.out)
     m = res.manifest
     n_acc = int(((m.kind == "waveform") & (m.status == "accepted")).sum())

@@ -358,3 +358,20 @@ def test_a_blank_data_line_is_called_a_blank_line(tmp_path):
     p.write_text("time_s,accel_mps2\n0,1\n1e-5,2\n,3\n3e-5,4\n")
     with pytest.raises(InputError, match="time is missing"):
         read_waveform(p)
+
+
+def test_criteria_features_are_tabulated_only_when_asked(synth_campaign):
+    """The criteria's pulse features (96 Newmark integrations and impulses a record) are
+    computed in the ingest's workers for the report and `labkit criteria`; `labkit ingest`,
+    which never uses them, asks for none. The shots, the manifest and alpha_peak do not
+    depend on it."""
+    from labkit.campaign import ingest_campaign
+
+    root, _ = synth_campaign
+    with_f = ingest_campaign(root, progress=False)
+    without = ingest_campaign(root, progress=False, criteria_features=False)
+    assert without.pulses == {}
+    n_acc = int((with_f.manifest["status"] == "accepted").sum())
+    assert len(with_f.pulses) == len(with_f.shots) and len(with_f.shots) > 0 and n_acc > 0
+    pd.testing.assert_frame_equal(with_f.shots, without.shots)
+    pd.testing.assert_frame_equal(with_f.manifest, without.manifest)
