@@ -117,6 +117,23 @@ def test_impulse_and_arias_of_a_half_sine():
                                                        rel=1e-3)
 
 
+def test_impulse_table_is_impulse_above_at_every_level():
+    """pulse_features' impulse table (samples sorted once, cumulative sums) against
+    impulse_above level by level on a noisy half-sine (the plain sum of clipped samples): 1e-12
+    relative; with ties (a clipped top) and a level above every sample too."""
+    from labkit.model.criteria import _impulse_table
+
+    rng = np.random.default_rng(11)
+    a = _half_sine(6.0, 0.4e-3) + rng.normal(0, 6e-3, 1000)
+    f = pulse_features(a, FS)
+    ref = [impulse_above(a, 1 / FS, u) for u in LEVEL_FRACTIONS * f.peak_mps2]
+    np.testing.assert_allclose(f.impulse_mps, ref, rtol=1e-12, atol=0)
+    b = np.minimum(a, 4.0)  # a flat, clipped top: many samples equal
+    lv = np.array([0.0, 1.0, 3.999, 4.0, 4.5])
+    np.testing.assert_allclose(_impulse_table(b, 1 / FS, lv),
+                               [impulse_above(b, 1 / FS, u) for u in lv], rtol=1e-12, atol=0)
+
+
 def test_table_inversion_against_brute_force():
     """The level at which the tabulated slide equals a target, against bisection on the
     kernel itself: within the table's spacing (7.5 % in level)."""
