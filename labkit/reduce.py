@@ -350,34 +350,13 @@ EVENT_LEAD_SAMPLES = 100
 #: and 2 degrees of freedom ~1e-3 and ~1e-2; the quiet leads of the public records none.
 HEAVY_TAIL_SPIKES = 2
 HEAVY_TAIL_SIGMA = 6.0
-#: Lighter heavy tails (Student-t of 5 degrees of freedom puts ~2e-4 of its samples beyond 6
-#: robust sigmas, too few to count in a 0.2 s lead) show at 4 sigma: Gaussian noise puts
-#: 6.3e-5 of its samples beyond it, t(5) 7.6e-3, t(10) 2.0e-3. The lead's noise is heavy-tailed
-#: where its count beyond TAIL_SIGMA robust sigmas would happen by chance in Gaussian noise of
-#: that many samples with a probability below TAIL_P (Poisson; e.g. 8 or more of 10,000).
-TAIL_SIGMA = 4.0
-TAIL_P = 1e-6
-
-
-def _tail_heavier_than_gaussian(dev: np.ndarray, s0: float) -> bool:
-    """Do more of the lead's absolute deviations ``dev`` [m/s2] lie beyond :data:`TAIL_SIGMA`
-    robust sigmas ``s0`` than Gaussian noise would put there, at probability :data:`TAIL_P`?"""
-    from scipy.special import erfc, pdtrc
-
-    n = len(dev)
-    if n == 0 or not s0 > 0:
-        return False
-    count = int(np.count_nonzero(dev > TAIL_SIGMA * s0))
-    expected = n * erfc(TAIL_SIGMA / np.sqrt(2.0))
-    return count > 0 and float(pdtrc(count - 1, expected)) < TAIL_P  # P(N >= count)
 
 
 def _pulse_onset(x, i1, i_max, b0, s0, k, gap, sigma):
     """In heavy-tailed noise the onset is the first pulse's: the first run of k consecutive
     samples above ``sigma`` s0 (lone samples of the noise above it start nothing), with the
     noise measured again before it. Noise is heavy-tailed where at least
-    :data:`HEAVY_TAIL_SPIKES` samples beyond :data:`HEAVY_TAIL_SIGMA` s0, or more beyond
-    :data:`TAIL_SIGMA` s0 than Gaussian noise would put there, lie more than
+    :data:`HEAVY_TAIL_SPIKES` samples beyond :data:`HEAVY_TAIL_SIGMA` s0 lie more than
     :data:`EVENT_LEAD_SAMPLES` before that run (or before the largest excursion, without a
     run); elsewhere the onset ``i1`` stands (one sample above 8 sigma of Gaussian noise is an
     event). Returns (onset, b0, s0); raises when heavy-tailed noise holds no pulse."""
@@ -387,7 +366,7 @@ def _pulse_onset(x, i1, i_max, b0, s0, k, gap, sigma):
     j = int(np.argmax(run)) if run.any() else None
     cut = max(0, (j if j is not None else i_max) - EVENT_LEAD_SAMPLES)
     n_far = int(np.count_nonzero(dev[:cut] > HEAVY_TAIL_SIGMA * s0))
-    if n_far < HEAVY_TAIL_SPIKES and not _tail_heavier_than_gaussian(dev[:cut], s0):
+    if n_far < HEAVY_TAIL_SPIKES:
         return i1, b0, s0
     if j is None or j > i_max:
         raise ReductionError(

@@ -67,34 +67,3 @@ def test_gaussian_noise_keeps_the_one_sample_onset():
     x[1001] -= 0.1
     r = reduce_samples(x, 1e3)
     assert r.onset_s == pytest.approx(1.0) and r.alpha_peak_mps2 == pytest.approx(0.3, rel=0.1)
-
-
-def test_lighter_heavy_tails_are_found_at_four_sigma(monkeypatch):
-    """t(5) noise puts ~2e-4 of its samples beyond 6 robust sigmas, too few for the spike count
-    in most leads, and 30 of 200 pure t(5) records were accepted as shots. Counted at 4 sigma
-    against what Gaussian noise would put there (labkit.reduce.TAIL_SIGMA, TAIL_P: Poisson),
-    every 10,000-sample t(5) lead is heavy-tailed and no Gaussian one is; 10 of 200 t(5)
-    records are still accepted (measured): those whose largest spike comes within the first
-    ~750 samples, where the lead before it is too short to tell (binomial sd ~3: bound 16).
-    Control: without the 4-sigma count (TAIL_P = 0) the same records give 30 (bound >= 20)."""
-    import labkit.reduce as R
-
-    s0 = 0.006 * 1.0774  # t(5)'s robust sigma at this scale (MAD x 1.4826)
-    heavy = [R._tail_heavier_than_gaussian(np.abs(_noise(s, 5) - 4.5), s0) for s in range(50)]
-    gauss = [R._tail_heavier_than_gaussian(
-        np.abs(0.006 * np.random.default_rng(s).normal(size=10_000)), 0.006) for s in range(200)]
-    assert all(heavy) and not any(gauss)
-
-    def accepted():
-        n = 0
-        for seed in range(200):
-            try:
-                reduce_samples(_noise(seed, 5), FS)
-                n += 1
-            except ReductionError:
-                pass
-        return n
-
-    assert accepted() <= 16
-    monkeypatch.setattr(R, "TAIL_P", 0.0)
-    assert accepted() >= 20
