@@ -11,7 +11,7 @@ writes, and labkit reads it as it reads a lab's: through the files, never throug
 
 This is a miniature of ``dem campaign --preset wet_quick`` (one layer per water content, 4
 shots each, layers of 8 x 6 x 3 grains, bond number 4; 17-24 s on 2 cores): too small for
-a k, enough to see every step. The committed record of the full campaign (177 shots) is in
+a k, enough to see every step. The committed record of the full campaign (192 shots) is in
 the results.
 """
 

@@ -133,7 +133,10 @@ def _positive(kind: str, unit: str):
 # ---------------------------------------------------------------------------------- options
 def _reduction_args(p):
     g = p.add_argument_group("reduction")
-    g.add_argument("--onset-method", choices=["threshold", "stalta"], default=None)
+    g.add_argument("--onset-method", choices=["threshold", "stalta", "origin"], default=None,
+                   help="threshold (default): the first departure from the noise; stalta; "
+                        "origin: the impact is at the record's time 0 (a trigger; the "
+                        "simulated campaigns' records)")
     g.add_argument("--onset-sigma", type=_positive(">0", "sigma"), default=None,
                    help="onset threshold in robust noise sigmas (default 8)")
     g.add_argument("--baseline", choices=["mean", "linear"], default=None,

@@ -227,7 +227,7 @@ def waveform_figure(examples: list, max_panels: int = 4, window_ms: tuple = (-3.
                      + (f", flags: {', '.join(res.flags)}" if res.flags else ""), fontsize=9)
         ax.legend(loc="lower right", fontsize=7)
         ax.grid(alpha=0.3)
-        ax.set_xlabel("time from the detected onset [ms]")
+        ax.set_xlabel("time from the onset [ms]")
     fig.tight_layout()
     return fig
 

@@ -11,6 +11,7 @@ impulsive acceleration of the container bottom; the spike is negative (downwards
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -21,6 +22,9 @@ from .provenance import record
 __all__ = ["ReductionParams", "PeakResult", "robust_noise", "detect_onset", "fit_baseline",
            "pick_peak", "clipped_samples", "reduce_samples", "reduce_trace", "FLAG_DESCRIPTIONS",
            "POLARITY_OPPOSITE_RATIO"]
+
+#: How the onset is found (ReductionParams.onset_method).
+ONSET_METHODS = ("threshold", "stalta", "origin")
 
 #: Scale factor from the median absolute deviation to the standard deviation of a Gaussian.
 MAD_TO_SIGMA = 1.482602218505602
@@ -83,7 +87,11 @@ class ReductionParams:
         ``onset_threshold_sigma`` robust standard deviations of the pre-event noise (see
         :func:`leading_noise`). ``stalta``: the first sample where the classic STA/LTA ratio
         of the squared signal exceeds ``stalta_on`` (ObsPy's ``classic_sta_lta``); it
-        triggers later than the true onset.
+        triggers later than the true onset. ``origin``: the impact begins at the record's time
+        0 (a trigger, or a simulated shot that knows when its projectile touches): the onset
+        is the first sample at t >= 0 and is not searched, so a pulse too weak to stand above
+        the noise is read where it is (flagged ``low_snr``) instead of a later, larger event
+        being taken for it.
     onset_threshold_sigma : float
         Threshold in units of the robust pre-event noise [-].
     lead_fraction : float
@@ -177,8 +185,8 @@ class ReductionParams:
     min_clip_run: int = 3
 
     def __post_init__(self):
-        if self.onset_method not in ("threshold", "stalta"):
-            raise ValueError(f"onset_method: expected 'threshold' or 'stalta', "
+        if self.onset_method not in ONSET_METHODS:
+            raise ValueError(f"onset_method: expected one of {', '.join(ONSET_METHODS)}, "
                              f"got {self.onset_method!r}")
         if self.baseline_mode not in ("mean", "linear"):
             raise ValueError(f"baseline_mode: expected 'mean' or 'linear', "
@@ -636,7 +644,16 @@ def reduce_samples(x: np.ndarray, fs: float, time_origin_s: float = 0.0,
         raise ReductionError(f"{int(bad.sum())} non-finite (NaN or inf) samples, the first at "
                              f"sample {k} (t = {time_origin_s + k / fs:.6g} s)", sample=k)
     flags = []
-    i_on = detect_onset(x, fs, params)
+    if params.onset_method == "origin":
+        i_on = int(math.ceil(-time_origin_s * fs - 1e-9))  # the first sample at t >= 0
+        if not 0 < i_on < len(x):
+            raise ReductionError(
+                f"onset_method 'origin': the record's time 0 (the impact, by this method) lies "
+                f"outside it or at its first sample (it runs from {time_origin_s:.6g} to "
+                f"{time_origin_s + (len(x) - 1) / fs:.6g} s): give samples before the impact, or "
+                "another onset_method")
+    else:
+        i_on = detect_onset(x, fs, params)
     baseline, noise, (w0, w1), slope, short = fit_baseline(x, fs, i_on, params)
     if short:
         flags.append("no_baseline_room")

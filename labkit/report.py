@@ -374,7 +374,8 @@ def write_report(a: Analysis, out_dir, *, title: str | None = None, command: str
     title = title or f"labkit report: {setup.name}"
     waves = (f"<figure><img src='data:image/png;base64,{_png_b64(f3)}' alt='example waveforms'>"
              "<figcaption>Example shots (the paper's Fig. 2b): green band, baseline window; "
-             "orange line, detected onset; red triangle, &alpha;<sub>peak</sub>.</figcaption></figure>"
+             "orange line, the onset (detected, or the record's time 0 where onset_method is "
+             "'origin'); red triangle, &alpha;<sub>peak</sub>.</figcaption></figure>"
              if f3 else "<p>No waveform was accepted.</p>")
     n_acc = int((ing.manifest["kind"] == "waveform").sum() - len(rejected[rejected.kind == "waveform"]))
     body = f"""<!doctype html><html lang="en"><head><meta charset="utf-8">

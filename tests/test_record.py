@@ -38,11 +38,16 @@ def test_the_records_k_from_the_shots_refits_from_its_tables(record):
     shots, theta_m, k = record
     wet = shots[(shots["W"] >= 0.0025) & (shots["W"] <= 0.02)]
     wet = wet[fit_mask(wet)]
+    # less the shots the block model cannot explain for any k <= 1 (named in the manifest)
+    man = pd.read_csv(REC / "labkit" / "manifest.csv")
+    out = set(man.loc[man["reason"].fillna("").str.contains("left out of the k fit"), "run_id"])
+    assert len(out) == 8
+    wet = wet[~wet["run_id"].isin(out)]
     tm = theta_m_at(wet["W"].to_numpy(), theta_m_table(theta_m))[0]
     fit = fit_k_from_shots(wet["alpha_peak_mps2"], wet["theta_deg"], wet["outcome"] == "collapse",
                            tm)
     ks = k["k_shots"]
-    assert fit.n == ks["n"] == 143
+    assert fit.n == ks["n"] == 136
     assert fit.k == pytest.approx(ks["k"], rel=1e-6)
     assert (fit.k_low, fit.k_high) == pytest.approx((ks["k_low"], ks["k_high"]), rel=1e-6)
     # the point value outside its own interval, and the page says so
@@ -60,7 +65,10 @@ def test_the_shots_straddle_the_block_models_boundary_with_k_from_the_law(record
     ratio = k_law * wet["alpha_peak_mps2"] / collapse_margin(wet["theta_deg"],
                                                                  wet["slip_deg"])
     assert ratio.min() < 0.1 and ratio.max() > 3.0  # from 10x below a_c to 3x above it
-    assert (ratio < 1).sum() > 0.3 * len(wet) and (ratio > 3).sum() > 0.3 * len(wet)
+    # read at the impact (onset_method = 'origin'): 83 of the 144 wet shots below the
+    # boundary, 41 more than 3x above it (read at the first excursion above the noise, which
+    # took some slow shots' later motion for their pulse, more than 30 % were on each side)
+    assert ((ratio < 1).sum(), (ratio > 3).sum(), len(wet)) == (83, 41, 144)
 
 
 def test_the_outcome_against_the_distance_below_the_slip_angle(record):
@@ -74,7 +82,7 @@ def test_the_outcome_against_the_distance_below_the_slip_angle(record):
         (wet["dist"] >= 3.5)
     assert (col[near].sum(), near.sum()) == (33, 35)
     assert (col[band].sum(), band.sum()) == (4, 29)
-    assert col[far].sum() == 0 and far.sum() == 79
+    assert col[far].sum() == 0 and far.sum() == 80
     # in that band, per W, one threshold on alpha_peak separates the outcomes with at most
     # one error (1, 0, 1), where ignoring the peak costs 1, 1, 2 (the downward side read)
     from dem.wetlayer.campaign_report import outcome_by_distance
@@ -96,7 +104,8 @@ def test_the_record_reads_the_declared_downward_side(record):
     """Issue 21, item 2: the record is read on its declared side (the downward one, the
     attenuation law's observable); the upward lobe, kept beside it, is the taller in about
     two thirds of the records, and only those where it exceeds the downward one by more than
-    2x keep the polarity flag (14 of 177, where reading the larger lobe flagged 61)."""
+    2x keep the polarity flag: 5 of 192 read at the impact (14 of 177 read at the first
+    excursion above the noise; reading the larger lobe flagged 61)."""
     import tomllib
 
     shots, _, _ = record
@@ -106,8 +115,10 @@ def test_the_record_reads_the_declared_downward_side(record):
     assert (shots["polarity"] == "negative").all()
     ratio = shots["opposite_peak_mps2"] / shots["alpha_peak_mps2"]
     flagged = shots["flags"].fillna("").str.split(";").apply(lambda f: "polarity" in f)
-    assert ((ratio > 2) == flagged).all() and flagged.sum() == 14
-    assert (ratio > 1).sum() == 120
+    assert ((ratio > 2) == flagged).all() and flagged.sum() == 5
+    assert (ratio > 1).sum() == 115
+    assert toml["reduction"]["onset_method"] == "origin"
+    assert (shots["onset_s"].abs() < 1e-4).all()  # every shot read at its impact
 
 
 def test_the_papers_dem_on_record_agrees_with_the_paper():

@@ -494,7 +494,12 @@ def _campaign_toml(plan: CampaignPlan, preset_name: str, shots: list[dict],
     lines += ["[reduction]",
               "# alpha_peak is the largest downward excursion (the declared polarity's side),",
               "# not the largest of either sign",
-              'peak_sign = "declared"']
+              'peak_sign = "declared"',
+              "# the record's time 0 is the projectile's release 1e-4 d above the grain it",
+              "# touches: the impact is there, as a triggered lab record has it, and is not",
+              "# searched for (a slow shot's pulse may not stand above the noise, and the",
+              "# first larger excursion is then the layer's own later motion, not the impact)",
+              'onset_method = "origin"']
     if plan.pulse_window_tc > 0:
         tc = plan.contact_time_lab_s()
         win = plan.pulse_window_tc * tc
