@@ -45,6 +45,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from benchmarks.dem_throughput import impact_start, make_bed  # noqa: E402
+from benchmarks.friction_pass import _alternating  # noqa: E402
 from benchmarks.startup import cpu_model  # noqa: E402
 from dem import kernels as K  # noqa: E402
 from dem.engine import run_with_probes  # noqa: E402
@@ -233,18 +234,6 @@ def _touch_scan(x, r, hstart, hnbr, valid):
             valid[p] = np.uint8(t) | (valid[p] & np.uint8(254))
             count += t
     return count
-
-
-def _alternating(fns, repeats):
-    for fn in fns.values():
-        fn()
-    ts = {name: [] for name in fns}
-    for _ in range(repeats):
-        for name, fn in fns.items():
-            t = time.perf_counter()
-            fn()
-            ts[name].append(time.perf_counter() - t)
-    return {name: np.array(t) for name, t in ts.items()}
 
 
 def main(argv=None):
