@@ -275,6 +275,17 @@ def json_safe(x):
     return x
 
 
+def criteria_shots(an: Analysis) -> tuple[pd.DataFrame, object, float | None]:
+    """The shots the criteria are fitted to (the k fit's, less any whose record the ingest
+    could not tabulate), each one's theta_m [deg] by the analysis' rule (the plateau mean, or
+    interpolated in W) and theta_m's standard error [deg] (plateau only, else None)."""
+    shots = an.fit_shots
+    use = shots[shots["run_id"].isin(list(an.ingest.pulses)).to_numpy()]
+    if an.theta_m_mode == "plateau":
+        return use, an.plateau["mean_deg"], an.plateau["sem_deg"]
+    return use, theta_m_at(use["W"].to_numpy(), an.theta_m_tbl)[0], None
+
+
 def criteria_comparison(an: Analysis, level: float | None = None) -> dict:
     """Fit every collapse criterion (:mod:`labkit.model.criteria`) to the shots of the k fit
     (the same shots, theta_m and rule as :attr:`Analysis.shot_fit`) and compare them.
@@ -285,20 +296,13 @@ def criteria_comparison(an: Analysis, level: float | None = None) -> dict:
     """
     from .model import ONE_SIGMA, compare_criteria
 
-    shots = an.fit_shots
-    have = shots["run_id"].isin(list(an.ingest.pulses)).to_numpy()
-    use = shots[have]
-    if an.theta_m_mode == "plateau":
-        tm, tm_err = an.plateau["mean_deg"], an.plateau["sem_deg"]
-    else:
-        tm = theta_m_at(use["W"].to_numpy(), an.theta_m_tbl)[0]
-        tm_err = None
+    use, tm, tm_err = criteria_shots(an)
     out = compare_criteria([an.ingest.pulses[r] for r in use["run_id"]],
                            use["theta_deg"].to_numpy(),
                            (use["outcome"] == "collapse").to_numpy(), tm,
                            an.ingest.campaign.setup.gravity_mps2, theta_m_err_deg=tm_err,
                            run_ids=list(use["run_id"]), level=level or ONE_SIGMA)
-    out["n_without_record"] = int((~have).sum())
+    out["n_without_record"] = int(len(an.fit_shots) - len(use))
     out["theta_m_mode"] = an.theta_m_mode
     return out
 

@@ -33,7 +33,6 @@ from .figures import (
     theta_w_diagram,
     waveform_figure,
 )
-from .model import theta_m_at
 from .reduce import FLAG_DESCRIPTIONS
 
 __all__ = ["write_report", "k_summary", "versions"]
@@ -478,7 +477,7 @@ SLIDE_K_GRID = np.geomspace(1e-3, 10.0, 29)
 def _criteria_section(a: Analysis, out: Path):
     """The section 'Which part of the pulse collapses the layer' (issue 24): the criteria
     table, alpha_peak-theta beside the Newmark slide D-theta; writes criteria.json."""
-    from .analysis import criteria_comparison
+    from .analysis import criteria_comparison, criteria_shots
     from .model import shot_slides
 
     cmp = criteria_comparison(a)
@@ -513,10 +512,8 @@ def _criteria_section(a: Analysis, out: Path):
                     if f["status"] != "too_few" and f["message"] != "maximum likelihood")
     # every fitted shot's measures, and its Newmark slide over a grid of k (what a simulated
     # campaign's report compares with the layer's own motion: dem.wetlayer.campaign_report)
-    shots = a.fit_shots[a.fit_shots["run_id"].isin(list(a.ingest.pulses))]
+    shots, tm, _ = criteria_shots(a)  # the shots and theta_m the comparison fitted
     g = a.ingest.campaign.setup.gravity_mps2
-    tm = (a.plateau["mean_deg"] if a.theta_m_mode == "plateau" else
-          theta_m_at(shots["W"].to_numpy(), a.theta_m_tbl)[0])
     feats = [a.ingest.pulses[r] for r in shots["run_id"]]
     per_shot = shots[["run_id", "W", "theta_deg", "outcome", "alpha_peak_mps2"]].copy()
     per_shot["theta_m_deg"] = np.broadcast_to(np.asarray(tm, float), len(shots))
