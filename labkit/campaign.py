@@ -30,7 +30,7 @@ from .io.campaign import (
 )
 from .io.waveform import read_waveform
 from .model.criteria import pulse_features
-from .reduce import ReductionParams, params_from_setup, reduce_trace
+from .reduce import ReductionParams, _time_column_name, params_from_setup, reduce_trace
 
 __all__ = ["IngestResult", "ingest_campaign", "write_ingest", "SHOT_COLUMNS",
            "MANIFEST_COLUMNS", "PARALLEL_MIN_SHOTS"]
@@ -252,7 +252,7 @@ def _read_one(root: Path, rel: str, setup, roots=None):
 def _time_unit_hint(ratio: float, tr) -> str:
     """Where a record's rate is the campaign's times 1000 or a millionth, the likely cause:
     its time column in another unit than its header (or accelerometer.time_unit) says."""
-    name = (getattr(tr.stats, "labkit", None) or {}).get("time_name") or "the time column"
+    name = _time_column_name(tr)
     for factor, larger in ((1e3, "1000x larger"), (1e6, "a million times larger"),
                            (1e-3, "1000x smaller"), (1e-6, "a million times smaller")):
         if abs(ratio / factor - 1) < 0.01:

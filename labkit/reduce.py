@@ -740,6 +740,11 @@ def params_from_setup(setup, overrides: dict | None = None) -> ReductionParams:
     return ReductionParams(**kw)
 
 
+def _time_column_name(tr) -> str:
+    """The name of a lab file's time column as its header gives it, for messages."""
+    return (getattr(tr.stats, "labkit", None) or {}).get("time_name") or "the time column"
+
+
 def _short_record_hint(tr, message: str) -> str:
     """Where a file's record leaves no room for a baseline and lasts less than
     :data:`SHORT_RECORD_S`, the likely cause: a time column in another unit than its header says."""
@@ -747,7 +752,7 @@ def _short_record_hint(tr, message: str) -> str:
     duration = tr.stats.npts / fs
     if not message.startswith("no room for a baseline") or duration >= SHORT_RECORD_S:
         return ""
-    name = (getattr(tr.stats, "labkit", None) or {}).get("time_name") or "the time column"
+    name = _time_column_name(tr)
     return (f"; the whole record is {duration * 1e3:.3g} ms long, sampled at {fs:.3g} Hz: a "
             f"shot's record holds milliseconds of quiet before its pulse, so {name!r} may hold "
             "values in another unit than it is read in (seconds under a 'ms' header make the "
