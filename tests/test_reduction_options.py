@@ -149,3 +149,26 @@ def test_every_schema_key_is_tested_here():
     tested = {k for k, _ in test_each_reduction_key_of_campaign_toml_reaches_the_parameters
               .pytestmark[0].args[1]}
     assert keys == tested
+
+
+def test_the_onset_methods_are_the_same_everywhere():
+    """The CLI spells the onset methods out (it imports no scientific package at start-up), the
+    schema lists them as data: both are labkit.reduce.ONSET_METHODS, which ReductionParams
+    accepts."""
+    import json
+    from pathlib import Path
+
+    import raw_data_schema
+    from labkit.cli import _parser
+    from labkit.reduce import ONSET_METHODS
+
+    schema = json.loads((Path(raw_data_schema.__file__).parent / "campaign.schema.json")
+                        .read_text())
+    assert tuple(schema["properties"]["reduction"]["properties"]["onset_method"]["enum"]) \
+        == ONSET_METHODS
+    for cmd in ("pick", "ingest", "report", "criteria"):
+        sub = next(a for a in _parser(cmd)._actions if a.dest == "cmd").choices[cmd]
+        acts = [a for a in sub._actions if "--onset-method" in a.option_strings]
+        assert [tuple(a.choices) for a in acts] == [ONSET_METHODS], cmd
+    for m in ONSET_METHODS:
+        assert ReductionParams(onset_method=m).onset_method == m
