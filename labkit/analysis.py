@@ -56,7 +56,7 @@ def k_shots_text(fit: ShotFit) -> str:
     if fit.status == "separated":
         # the separating range holds at one theta_m; the interval integrates over its
         # uncertainty where theta_m is a nuisance parameter, so the two may not overlap
-        over = (" over theta_m's uncertainty too" if "theta_m" in fit.interval_method else "")
+        over = " over theta_m's uncertainty too" if fit.interval_over_theta_m else ""
         return (f"{_g(fit.k_low)} < k < {_g(fit.k_high)} ({lvl}; 95 %: {_g(fit.k95[0])} - "
                 f"{_g(fit.k95[1])}{over}), a bound: the {fit.n} outcomes are perfectly "
                 f"separated (every k in {_g(fit.k_separating[0])} - "

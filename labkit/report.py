@@ -210,7 +210,7 @@ def _bound_caption(fit) -> str:
     lo, hi = fit.k_separating
     return (f" The hatched band spans the {fit.level:.0%} bound on k, {readable(fit.k_low)} - "
             f"{readable(fit.k_high)}: the likelihood integrated over the threshold's scatter"
-            + (" and over &theta;<sub>m</sub>'s uncertainty" if "theta_m" in fit.interval_method
+            + (" and over &theta;<sub>m</sub>'s uncertainty" if fit.interval_over_theta_m
                else "") + ". The separating range "
             f"{readable(lo)} - {readable(hi)} in the text is the k that classifies every shot "
             f"right {separating_at(fit, html=True)}, taken as exact; the two need not "

@@ -62,6 +62,12 @@ class ShotFit:
         return d
 
     @property
+    def interval_over_theta_m(self) -> bool:
+        """True where the interval integrates over theta_m's uncertainty too (a scalar theta_m
+        with its standard error: a nuisance parameter)."""
+        return "theta_m" in self.interval_method
+
+    @property
     def is_bound(self) -> bool:
         """True where the shots only bound k (no maximum-likelihood value)."""
         return self.status in ("separated", "one_class")
