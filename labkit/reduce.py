@@ -142,6 +142,17 @@ class ReductionParams:
         in Gaussian-like noise, and with 1, the first sample above it (the rule before). Heavy-tailed noise
         (Student-t, 2 degrees of freedom, at the paper's 6 mm/s2) put one sample above 8 sigma
         in most records and was taken for an impact.
+    min_pulse_s : float
+        The shortest impact pulse the sensor records [s] (0.1 ms: the paper's pulses last
+        0.1-1 ms, set by the projectile's contact with the layer, see :mod:`labkit.synth`).
+        An impact is a pulse, not a sample: where the rate resolves it, the record's largest
+        excursion, and the onset, must stay above half their own height for at least
+        :data:`PULSE_WIDTH_FRACTION` of it (a half-sine's width at half height is 2/3 of its
+        duration; a third leaves room for the noise and the sampling's phase), 2 samples at
+        50 kS/s. A lone sample is a spike of the noise or the recorder: a record whose
+        largest excursion is one is rejected, and a lone sample is no onset. 0: no such
+        test (below 1 / (PULSE_WIDTH_FRACTION min_pulse_s), 30 kS/s at 0.1 ms, it asks for
+        one sample, so none).
     expected_polarity : int
         -1 (negative spike, the paper), +1, or 0 for no check.
     peak_sign : {'largest', 'declared'}
@@ -179,6 +190,7 @@ class ReductionParams:
     refine_peak: bool = True
     min_snr: float = 10.0
     min_pulse_samples: int = 3
+    min_pulse_s: float = 1e-4
     expected_polarity: int = -1
     peak_sign: str = "largest"
     clip_level_mps2: float | None = None
@@ -210,6 +222,9 @@ class ReductionParams:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                 raise ValueError(f"{name}: expected an integer >= 0, got {v!r}")
+        if not (math.isfinite(self.min_pulse_s) and self.min_pulse_s >= 0):
+            raise ValueError(f"min_pulse_s: expected a finite number >= 0 [s], "
+                             f"got {self.min_pulse_s!r}")
         for name in ("search_window_s", "pulse_window_s"):
             v = getattr(self, name)
             if v is not None and not v > 0:
@@ -345,7 +360,56 @@ def leading_noise(x: np.ndarray, fs: float, params: ReductionParams = ReductionP
     k = params.min_pulse_samples
     if k > 1:
         i1, b0, s0 = _pulse_onset(x, i1, i_max, b0, s0, k, gap, params.onset_threshold_sigma)
+    n_wide = pulse_width_samples(params.min_pulse_s, fs)
+    if n_wide > 1:
+        i1 = _wide_onset(x, i1, i_max, b0, s0, n_wide, params, fs)
     return b0, s0, i1, i_max
+
+
+#: The fraction of the shortest pulse (ReductionParams.min_pulse_s) an excursion must stay
+#: above half its own height to be a pulse [-]: a half-sine's width at half height is 2/3 of
+#: its duration; half of that leaves room for the noise on its flanks and the sampling's phase.
+PULSE_WIDTH_FRACTION = 1.0 / 3.0
+
+
+def pulse_width_samples(min_pulse_s: float, fs: float) -> int:
+    """Fewest samples above half its height an excursion must hold to be a pulse at ``fs``
+    [Hz], for pulses of at least ``min_pulse_s`` [s]; 1 (no test) where the rate does not
+    resolve them."""
+    return max(1, int(math.ceil(PULSE_WIDTH_FRACTION * min_pulse_s * fs - 1e-9)))
+
+
+def half_height_width(dev: np.ndarray, i: int) -> int:
+    """Samples in the run around ``i`` where ``dev`` (the excursion's magnitude, >= 0)
+    exceeds half of ``dev[i]`` [-]."""
+    half = 0.5 * dev[i]
+    lo = i
+    while lo > 0 and dev[lo - 1] > half:
+        lo -= 1
+    hi = i
+    while hi + 1 < len(dev) and dev[hi + 1] > half:
+        hi += 1
+    return hi - lo + 1
+
+
+def _wide_onset(x, i1, i_max, b0, s0, n_wide, params, fs):
+    """The largest excursion must be a pulse (``n_wide`` samples above half its height);
+    the onset is the first sample above the threshold that is not a lone spike (its own run
+    above half its height at least ``n_wide`` long, or part of the pulse that follows it)."""
+    dev = np.abs(x - b0)
+    width = half_height_width(dev, i_max)
+    if width < n_wide:
+        raise ReductionError(
+            f"no impact found: the largest excursion ({dev[i_max] / s0:.1f} sigma of the "
+            f"pre-event noise, sample {i_max}) is {width} sample wide at half its height, and "
+            f"an impact's pulse (at least {params.min_pulse_s * 1e3:g} ms, [reduction] "
+            f"min_pulse_s) is at least {n_wide} samples at {fs:g} Hz: a spike of the noise "
+            "or of the recorder, not an impact")
+    above = np.nonzero(dev[i1:i_max + 1] > params.onset_threshold_sigma * s0)[0] + i1
+    for i in above:  # i_max is among them, and wide
+        if half_height_width(dev, int(i)) >= n_wide:
+            return int(i)
+    return i_max
 
 
 #: Samples above the onset threshold more than this many samples before the first pulse (a

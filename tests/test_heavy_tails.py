@@ -4,7 +4,13 @@ accepted 4 of 5 such pure-noise records as shots (alpha 0.36-0.73 m/s2, SNR 33-8
 is a pulse, not a sample: where samples beyond 6 sigma lie scattered long before the event
 (heavy-tailed noise), the onset is the first run of min_pulse_samples (3) samples above the
 threshold, and a record without one is rejected. Gaussian noise keeps the one-sample rule
-(tests/test_public_records.py: the K-NET arrival, a lone 8.9 sigma sample, is its onset)."""
+(tests/test_public_records.py: the K-NET arrival, a lone 8.9 sigma sample, is its onset).
+
+That rule needs a lead to see the tails in: where the noise's largest sample lies early in
+the record, t(5) noise was still accepted in 30 of 200 records (t(3) 8, t(2) 3). The second
+rule, a pulse's width: where the rate resolves the shortest pulse (ReductionParams.min_pulse_s,
+0.1 ms, the paper's pulses last 0.1-1 ms), the largest excursion and the onset must stay above
+half their own height for a third of it (2 samples at 50 kS/s); a lone sample is a spike."""
 
 import numpy as np
 import pytest
@@ -30,7 +36,7 @@ def test_heavy_tailed_noise_alone_is_rejected():
         except ReductionError as exc:
             assert "no impact found" in str(exc) or "no room for a baseline" in str(exc)
     assert accepted <= 8
-    old = ReductionParams(min_pulse_samples=1)
+    old = ReductionParams(min_pulse_samples=1, min_pulse_s=0.0)
     fooled = 0
     for seed in range(20):
         try:
@@ -67,3 +73,71 @@ def test_gaussian_noise_keeps_the_one_sample_onset():
     x[1001] -= 0.1
     r = reduce_samples(x, 1e3)
     assert r.onset_s == pytest.approx(1.0) and r.alpha_peak_mps2 == pytest.approx(0.3, rel=0.1)
+
+
+@pytest.mark.parametrize("dof", [2, 3, 5])
+def test_noise_whose_largest_spike_comes_early_is_rejected(dof):
+    """Pure t noise, 200 records each: accepted 3 / 8 / 30 of 200 (t(2) / t(3) / t(5)) with
+    the lead rule alone (measured, the control below), 0 with the width rule (measured).
+    Allowed: 2 (a pair of neighbours above half a spike's height, ~1e-4 a record)."""
+    accepted = control = 0
+    lead_only = ReductionParams(min_pulse_s=0.0)
+    for seed in range(200):
+        x = _noise(seed, dof)
+        try:
+            reduce_samples(x, FS)
+            accepted += 1
+        except ReductionError as exc:
+            assert "no impact found" in str(exc) or "no room for a baseline" in str(exc)
+        try:
+            reduce_samples(x, FS, params=lead_only)
+            control += 1
+        except ReductionError:
+            pass
+    assert accepted <= 2
+    assert control >= {2: 1, 3: 4, 5: 20}[dof]  # the lead rule alone is fooled
+
+
+def test_the_message_names_the_spike():
+    x = _noise(3, 5)  # its largest sample, early: accepted by the lead rule alone
+    with pytest.raises(ReductionError, match=r"1 sample wide at half its height.*at least 2 "
+                                             r"samples at 50000 Hz"):
+        reduce_samples(x, FS)
+
+
+def test_the_shortest_pulse_is_not_taken_for_a_spike():
+    """0.1 ms half-sines (the shortest pulse the rule admits, 5 samples) at random sampling
+    phases in Gaussian noise, 100 records at each height: rejected as often with the width
+    rule as without it (13 of 100 at 9 sigma, where the sampled top falls below the
+    8-sigma threshold either way; none from 12 sigma; measured), and read at the same
+    onset."""
+    t = np.arange(10_000) / FS
+    for height in (9.0, 12.0, 100.0):
+        kept = dropped = 0
+        for seed in range(100):
+            rng = np.random.default_rng(seed)
+            s = t - (0.05 + rng.uniform(0, 1 / FS))
+            on = (s >= 0) & (s < 1e-4)
+            x = 0.006 * rng.standard_normal(t.size)
+            x[on] -= height * 0.006 * np.sin(np.pi * s[on] / 1e-4)
+            try:
+                a = reduce_samples(x, FS)
+            except ReductionError:
+                a = None
+            try:
+                b = reduce_samples(x, FS, params=ReductionParams(min_pulse_s=0.0))
+            except ReductionError:
+                b = None
+            assert (a is None) == (b is None), (height, seed)
+            if a is not None:
+                kept += 1
+                assert a.onset_s == b.onset_s and a.alpha_peak_mps2 == b.alpha_peak_mps2
+            else:
+                dropped += 1
+        assert kept >= (80 if height == 9.0 else 100)
+
+
+def test_min_pulse_s_is_validated():
+    for bad in (-1e-4, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="min_pulse_s"):
+            ReductionParams(min_pulse_s=bad)

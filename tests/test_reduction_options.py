@@ -120,7 +120,7 @@ def test_data_root_admits_waveforms_outside_the_campaign(camp, tmp_path):
     ("baseline_min_samples", "60"), ("search_window_s", "0.003"), ("pulse_window_s", "0.002"),
     ("pulse_window_samples", "7"), ("baseline_mode", '"linear"'), ("lowpass_hz", "5000.0"),
     ("refine_peak", "false"), ("min_snr", "20.0"), ("peak_sign", '"declared"'),
-    ("min_pulse_samples", "4"),
+    ("min_pulse_samples", "4"), ("min_pulse_s", "0.0002"),
 ])
 def test_each_reduction_key_of_campaign_toml_reaches_the_parameters(tmp_path, rng, key, value):
     """Each key of the schema's [reduction] table: read from campaign.toml into
