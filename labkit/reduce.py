@@ -66,9 +66,9 @@ PULSE_DECAY_FRACTION = 0.5
 #: of ringing at the pulse's own frequency, so that a zero crossing is not taken for a decay.
 PULSE_ENVELOPE_WINDOWS = 4
 #: A lab file whose whole record is shorter than this [s] cannot hold a quiet lead and an
-#: impact's 0.1-1 ms pulse after it: where such a record also leaves no room for a baseline,
-#: the message says that its time column may be in another unit than its header says (seconds
-#: under 'Time (ms)' make a 70 ms record 0.07 ms long, sampled at 5e7 Hz).
+#: impact's 0.1-1 ms pulse after it: where such a record also leaves no room for a baseline or
+#: holds no impact, the message says that its time column may be in another unit than its
+#: header says (seconds under 'Time (ms)' make a 70 ms record 0.07 ms long, sampled at 5e7 Hz).
 SHORT_RECORD_S = 1e-3
 
 
@@ -810,11 +810,13 @@ def _time_column_name(tr) -> str:
 
 
 def _short_record_hint(tr, message: str) -> str:
-    """Where a file's record leaves no room for a baseline and lasts less than
-    :data:`SHORT_RECORD_S`, the likely cause: a time column in another unit than its header says."""
+    """Where a file's record leaves no room for a baseline or holds no impact (at its rate
+    read from the file, no pulse is as wide as the shortest), and lasts less than :data:`SHORT_RECORD_S`, the
+    likely cause: a time column in another unit than its header says."""
     fs = float(tr.stats.sampling_rate)
     duration = tr.stats.npts / fs
-    if not message.startswith("no room for a baseline") or duration >= SHORT_RECORD_S:
+    if (not message.startswith(("no room for a baseline", "no impact found"))
+            or duration >= SHORT_RECORD_S):
         return ""
     name = _time_column_name(tr)
     return (f"; the whole record is {duration * 1e3:.3g} ms long, sampled at {fs:.3g} Hz: a "

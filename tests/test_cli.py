@@ -75,7 +75,10 @@ def test_pick_says_a_time_column_in_seconds_under_a_ms_header(tmp_path, capsys, 
     cap = capsys.readouterr()
     if hint:
         assert rc != 0
-        assert "no room for a baseline" in cap.err
+        # read at 5e7 Hz, the pulse (17 samples wide at half its height) is narrower than the
+        # shortest pulse's width asks (1,667 samples) and the record shorter than a baseline
+        # (250,000): either refusal names the likely cause
+        assert "no room for a baseline" in cap.err or "no impact found" in cap.err
         assert "the whole record is 0.07 ms long, sampled at 5e+07 Hz" in cap.err
         assert "'Time (ms)' may hold values in another unit" in cap.err
     else:
