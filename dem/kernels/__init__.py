@@ -34,6 +34,7 @@ Law codes: 0 hooke, 1 hertz (see :mod:`dem.contact` for the equations).
 from .capillary import (  # noqa: F401
     _capillary_forces,
     _capillary_forces_half,
+    _capillary_wall_one,
     _capillary_walls,
     _half_rows_capillary,
 )
@@ -68,6 +69,7 @@ from .integrate import (  # noqa: F401
     _kick_drift,
     _kick_one,
     _kick_rot,
+    _kick_rot_one,
     _scan,
 )
 from .laws import (  # noqa: F401
@@ -92,5 +94,6 @@ from .walls import (  # noqa: F401
     _wall_contact,
     _wall_forces_friction,
     _wall_forces_frictionless,
+    _wall_friction_one,
     _wall_one,
 )

@@ -98,22 +98,28 @@ def _capillary_forces_half(x, r, hstart, hnbr, gamma, cos_theta, volume, rupture
                                      chunk[c], chunk[c + 1], buf, geo)
 
 
+@njit(**NJIT)
+def _capillary_wall_one(i, x, r, planes, radii, gc, volume, rupture, f):
+    """Add the sphere-wall liquid bridges of particle i to f[i] (``gc`` = gamma cos(theta)
+    [N/m]; see _capillary_walls)."""
+    nw = planes.shape[0] + radii.shape[0]
+    for k in range(nw):
+        delta, n0, n1, n2 = _wall_contact(x[i, 0], x[i, 1], x[i, 2], r[i], planes, k, radii)
+        s = -delta
+        if s >= rupture:
+            continue
+        fc = _capillary_plane(s, r[i], gc, volume)
+        f[i, 0] += fc * n0
+        f[i, 1] += fc * n1
+        f[i, 2] += fc * n2
+
+
 @njit(**NJIT_PARALLEL)
 def _capillary_walls(x, r, cand, planes, radii, gamma, cos_theta, volume, rupture, f):
     """Add the sphere-wall liquid bridges (dem.contact.capillary_force_wall) of the wall
     candidates ``cand``: planes, and cylinders as the plane tangent at the nearest point (their
     radius is many grain radii); each wall within the rupture distance pulls the particle
     towards it."""
-    nw = planes.shape[0] + radii.shape[0]
     gc = gamma * cos_theta
     for q in prange(cand.shape[0]):
-        i = _U(cand[q])
-        for k in range(nw):
-            delta, n0, n1, n2 = _wall_contact(x[i, 0], x[i, 1], x[i, 2], r[i], planes, k, radii)
-            s = -delta
-            if s >= rupture:
-                continue
-            fc = _capillary_plane(s, r[i], gc, volume)
-            f[i, 0] += fc * n0
-            f[i, 1] += fc * n1
-            f[i, 2] += fc * n2
+        _capillary_wall_one(_U(cand[q]), x, r, planes, radii, gc, volume, rupture, f)

@@ -28,6 +28,12 @@ def _kick(v, f, inv_m, g, drag, half_dt, active):
             _kick_one(i, v, f, inv_m, g, drag, half_dt)
 
 
+@njit(**NJIT)
+def _kick_rot_one(i, w, tq, inv_I, half_dt):
+    for c in range(3):
+        w[i, c] += half_dt * tq[i, c] * inv_I[i]
+
+
 @njit(**NJIT_PARALLEL)
 def _kick_rot(w, tq, inv_I, half_dt, active):
     """w += half_dt tq / I (spheres: no orientation to track)."""
@@ -35,8 +41,7 @@ def _kick_rot(w, tq, inv_I, half_dt, active):
         i = _U(ii)
         if not active[i]:
             continue
-        for c in range(3):
-            w[i, c] += half_dt * tq[i, c] * inv_I[i]
+        _kick_rot_one(i, w, tq, inv_I, half_dt)
 
 
 @njit(**NJIT_PARALLEL)
@@ -58,6 +63,7 @@ def _kick_drift(x, v, f, inv_m, g, drag, half_dt, dt, active, x_ref, disp2):
             s += d * d
         disp2[i] = s
     return disp2.max() if n else 0.0
+
 
 
 @njit(**NJIT)
