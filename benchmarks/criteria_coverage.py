@@ -63,7 +63,7 @@ def one_family(name, gen, durations, n, seed, k, s, d_c, n_shots=60):
         indistinct += not cmp["distinguishable"]
         for c, f in cmp["criteria"].items():
             cover[c].append(f["k_low"] <= k <= f["k_high"])
-            bounded[c] += not math.isfinite(f["k_high"])
+            bounded[c] += not math.isfinite(f["k_high"]) or bool(f.get("k_high_assumed"))
     row = {"family": name, "generator": gen, "durations_s": list(durations), "n": n,
            "shots_per_campaign": n_shots,
            "preferred": {c: v / n for c, v in pref.items()},

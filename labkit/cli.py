@@ -611,7 +611,8 @@ def criteria_text(cmp: dict) -> list[str]:
             lines.append(f"{name:9} not fitted: {f['message']}")
             continue
         unit = "" if f["k_unit"] == "-" else f" {f['k_unit']}"
-        k = f"{_g(f['k'])} ({_g(f['k_low'])}-{_g(f['k_high'])}){unit}"
+        hi = _g(f["k_high"]) + (" assumed" if f.get("k_high_assumed") else "")
+        k = f"{_g(f['k'])} ({_g(f['k_low'])}-{hi}){unit}"
         if math.isfinite(f["threshold"]):
             thr = (f"{_g(f['threshold'])} ({_g(f['threshold_low'])}-"
                    f"{_g(f['threshold_high'])}) {f['threshold_unit']}")

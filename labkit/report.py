@@ -33,6 +33,7 @@ from .figures import (
     theta_w_diagram,
     waveform_figure,
 )
+from .model.criteria import K_MAX
 from .reduce import FLAG_DESCRIPTIONS
 
 __all__ = ["write_report", "k_summary", "versions"]
@@ -470,8 +471,9 @@ collapse of an inclined wet granular layer".</p>
     return paths
 
 
-#: k at which criteria_shots.csv gives each shot's Newmark slide (7 per decade).
-SLIDE_K_GRID = np.geomspace(1e-3, 10.0, 29)
+#: k at which criteria_shots.csv gives each shot's Newmark slide (7 per decade), up to the
+#: largest k the criteria assume (K_MAX = 1; before, to 10).
+SLIDE_K_GRID = np.geomspace(1e-3, K_MAX, 22)
 
 
 def _criteria_section(a: Analysis, out: Path):
@@ -497,7 +499,9 @@ def _criteria_section(a: Analysis, out: Path):
         rows.append({
             "criterion": name,
             f"k ({lvl} interval)": f"{readable(f['k'])} ({readable(f['k_low'])} - "
-                                   f"{readable(f['k_high'])}){unit}",
+                                   f"{readable(f['k_high'])}"
+                                   f"{', the largest k assumed' if f.get('k_high_assumed') else ''}"
+                                   f"){unit}",
             f"threshold ({lvl} interval)": thr,
             "threshold scatter s [m/s2]": readable(f["s_mps2"]),
             "log-likelihood": f"{f['loglik']:.2f}", "AIC": f"{f['aic']:.2f}",

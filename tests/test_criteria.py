@@ -28,7 +28,7 @@ from labkit.model import (
     newmark_displacement,
     pulse_features,
 )
-from labkit.model.criteria import LEVEL_FRACTIONS, _invert
+from labkit.model.criteria import K_MAX, LEVEL_FRACTIONS, _invert
 from tests.independent_campaigns import G, criterion_campaign, half_sine_newmark
 
 FS = 5e4  # the lab's sampling rate [Hz]
@@ -194,6 +194,25 @@ def test_newmark_campaign_prefers_a_duration_criterion_and_names_misclassified()
     assert c["newmark"]["misclassified"] == []
     # (whether the intervals cover the truth is a rate, measured over many campaigns in
     # benchmarks/criteria_coverage.py, not a property of one seed)
+
+
+def test_time_course_k_stops_at_one_and_says_so():
+    """k is the fraction of the sensor's pulse the layer takes: at most 1 (K_MAX). A newmark
+    campaign generated at k = 0.6 (D_c = 1 um) whose likelihood stays high toward large k:
+    before, the search ran to 4x the largest flip and the set's upper end was inf ("bounded
+    below only"; measured: newmark 0.666 - inf, impulse 0.255 - inf on this seed); now k and
+    its set end at 1, flagged as the assumption's end, in the message and the field."""
+    rng = np.random.default_rng([1, 7])
+    alpha, tau, th, y, tm, sem = criterion_campaign(rng, "newmark", k=0.6, d_c=1e-6)
+    feats = _features(alpha, tau, rng, noise=0.0)
+    for name in ("newmark", "impulse"):
+        fit = fit_criterion(name, feats, th, y, tm, theta_m_err_deg=sem)
+        assert fit.k <= K_MAX and fit.k_high <= K_MAX
+        assert fit.k_high_assumed and fit.k_high == K_MAX
+        assert "largest k assumed" in fit.message
+        assert fit.k_low > 0.2  # bounded below by the shots
+    peak = fit_criterion("peak", feats, th, y, tm, theta_m_err_deg=sem)
+    assert not peak.k_high_assumed  # the peak's interval is k from the shots'
 
 
 def test_one_duration_says_the_criteria_cannot_be_told_apart():

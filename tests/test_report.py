@@ -50,7 +50,8 @@ def test_report_files_and_content(report):
     per = pd.read_csv(paths["criteria_shots.csv"])
     assert list(per["run_id"]) == list(an.fit_shots["run_id"])
     cols = [c for c in per.columns if c.startswith("slide_m_k")]
-    assert len(cols) == 29 and (per[cols].to_numpy() >= 0).all()
+    # 7 per decade from k = 0.001 to K_MAX = 1, the largest k the criteria assume
+    assert len(cols) == 22 and cols[-1] == "slide_m_k1" and (per[cols].to_numpy() >= 0).all()
     v = per[cols].to_numpy()
     v = np.where(np.isinf(v), 1e300, v)  # (inf: a_c <= 0, the layer slides with no impact)
     assert (np.diff(v, axis=1) >= 0).all()  # D grows with k

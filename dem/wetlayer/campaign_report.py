@@ -539,7 +539,9 @@ def _criteria_html(labkit_report, sm) -> str:
     rows = []
     for name, f in cj["criteria"].items():
         rows.append({"criterion": name, "k": f.get("k"), "k low (68 %)": f.get("k_low"),
-                     "k high (68 %)": f.get("k_high"), "threshold": f.get("threshold"),
+                     "k high (68 %)": (f"{f['k_high']:.4g} (the largest k assumed)"
+                                       if f.get("k_high_assumed") else f.get("k_high")),
+                     "threshold": f.get("threshold"),
                      "log-likelihood": f.get("loglik"), "AIC": f.get("aic"),
                      "AIC above the lowest": cj["delta_aic"].get(name),
                      "misclassified": f"{len(f.get('misclassified') or [])} of {f.get('n')}"})

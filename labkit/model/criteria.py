@@ -43,7 +43,9 @@ impulse's) limit D_c -> 0: the models nest.
   error; k uniform on (0, k_top]). Newmark and impulse: the likelihood-ratio set of the
   profile likelihood (s, the threshold and theta_m maximised; -2 log ratio <= chi2_1 at the
   level), because k and the threshold trade off along a ridge over which no prior is neutral;
-  a bound where the set reaches the end of the search.
+  a bound where the set reaches the end of the search. Their k is searched up to
+  :data:`K_MAX` = 1 (the layer takes no more of the pulse than the sensor under it records),
+  and a set that reaches it says so: an upper end set by that assumption, not by the shots.
 
 Units in brackets; SI throughout.
 """
@@ -84,6 +86,13 @@ N_PARAMS = {"peak": 2, "newmark": 3, "impulse": 3, "arias": 2}
 
 #: Grid that finds newmark's and impulse's maximum: points in k, the threshold, s, theta_m.
 CRITERIA_GRID = (96, 32, 20, 7)
+
+#: The largest k of the time-course criteria (newmark, impulse) [-]: k is the fraction of the
+#: sensor's acceleration the layer takes (the paper's attenuation, at most 1), as k from the
+#: shots leaves out the shots that no k <= 1 explains. Their search ends there (before: 4x
+#: the largest k at which a shot flips, and the maximum up to 10x that: k = 47.6 on a
+#: 3-grain layer, a slide fitted with 48 times the recorded pulse).
+K_MAX = 1.0
 
 #: The threshold (D_c, J_c) is searched over nine decades below the largest any shot reaches
 #: at the top of k's range: at the bottom the criterion is the peak's (D_c -> 0).
@@ -412,6 +421,7 @@ class CriterionFit:
     k: float = float("nan")
     k_low: float = float("nan")
     k_high: float = float("nan")
+    k_high_assumed: bool = False  # k_high is K_MAX, the largest k assumed, not the shots'
     k_unit: str = "-"
     threshold: float = float("nan")
     threshold_low: float = float("nan")
@@ -494,7 +504,7 @@ def fit_criterion(name: str, features, theta_deg, collapse, theta_m_deg,
     flip = m0[pos] / meas[pos]
     k_top = 4.0 * float(flip.max()) if flip.size else 1.0
     if name in ("newmark", "impulse"):
-        k_top = max(k_top, 1.0)
+        k_top = K_MAX
     s_max = max(float(np.max(np.abs(m0))), 1e-6)
     if has_p:  # the largest threshold any shot reaches at k_top, at the lowest level
         tab = nm if name == "newmark" else imp
@@ -562,7 +572,7 @@ def fit_criterion(name: str, features, theta_deg, collapse, theta_m_deg,
 
     # maximum likelihood from the grid's best point; theta_m (scalar, with an error) a
     # nuisance parameter constrained by its Gaussian term, as in k from the shots
-    bounds = [(math.log(k_top * 1e-6), math.log(k_top * 10)),
+    bounds = [(math.log(k_top * 1e-6), math.log(k_top * (1 if has_p else 10))),
               (math.log(s_max * 1e-9), math.log(s_max * 10))]
     if has_p:
         bounds.append((math.log(p_lo * 1e-3), math.log(p_top * 10)))
@@ -624,7 +634,7 @@ def fit_criterion(name: str, features, theta_deg, collapse, theta_m_deg,
         ends_k = _profile_ends(nll, xb, float(best.fun), 0, lims_k, cut_nll)
         ends_p = _profile_ends(nll, xb, float(best.fun), 2, lims_p, cut_nll)
         out.k_low = 0.0 if ends_k[0] is None else math.exp(ends_k[0])
-        out.k_high = math.inf if ends_k[1] is None else math.exp(ends_k[1])
+        out.k_high = k_top if ends_k[1] is None else math.exp(ends_k[1])  # K_MAX: said below
         out.threshold_low = 0.0 if ends_p[0] is None else math.exp(ends_p[0])
         out.threshold_high = math.inf if ends_p[1] is None else math.exp(ends_p[1])
     pred = _demand(name, out.k, pv, peak, arias, nm, imp, mu, alpha) > m
@@ -642,19 +652,23 @@ def fit_criterion(name: str, features, theta_deg, collapse, theta_m_deg,
                     f"its own {level:.0%} interval (the likelihood integrated over the scatter "
                     "and the maximum disagree, as they do where the criterion's threshold "
                     "describes the shots poorly): quote the interval")
-    if not math.isfinite(out.k_high):
-        said.append(f"k is bounded below only (k > {out.k_low:.3g} at {level:.0%}): the "
-                    "likelihood stays high to the end of the search, where k and the "
-                    "threshold trade off")
-    if out.k_low == 0.0 and math.isfinite(out.k_high):
+    at_top = profiled and ends_k[1] is None
+    out.k_high_assumed = at_top
+    if at_top and out.k_low > 0.0:
+        said.append(f"k is bounded below only by the shots (k > {out.k_low:.3g} at "
+                    f"{level:.0%}; the set reaches k = {K_MAX:g}, the largest k assumed: the "
+                    "layer takes no more of the pulse than the sensor records): the likelihood "
+                    "stays high to there, where k and the threshold trade off")
+    if out.k_low == 0.0 and not at_top:
         said.append(f"k is bounded above only (k < {out.k_high:.3g} at {level:.0%})")
-    if out.k_low == 0.0 and not math.isfinite(out.k_high):
-        said[-1] = ("k is not determined: the likelihood stays high over the whole search "
-                    "range")
+    if out.k_low == 0.0 and at_top:
+        said.append(f"k is not determined: the likelihood stays high over the whole search "
+                    f"range (up to k = {K_MAX:g})")
     if has_p and out.k >= k_top * 0.999:
-        said.append(f"k ended at or beyond the end of its search ({k_top:.3g}): at yields far "
-                    "below the peak the slide depends on the impulse alone, so these shots "
-                    "determine only k^2 / threshold, not k")
+        said.append(f"the maximum-likelihood k is at the largest k assumed ({K_MAX:g}): at "
+                    "yields far below the peak the slide depends on the impulse alone, so "
+                    "these shots determine only k^2 / threshold, and the fit would take more of "
+                    "the pulse than the sensor records")
     if has_p and out.threshold_low == 0.0:
         said.append(f"the shots allow {'D_c' if name == 'newmark' else 'J_c'} -> 0, where "
                     "this criterion is the peak's")
