@@ -559,9 +559,11 @@ difference below {AIC_INDISTINCT:g} does not tell two criteria apart. {dur}</p>
 <p>Intervals: peak and arias as k from the shots (the likelihood integrated over s and
 &theta;<sub>m</sub>); newmark and impulse: the likelihood-ratio set of the profile likelihood,
 because k and the threshold trade off along a ridge (at yields far below the peak the slide
-depends on the impulse alone) over which no prior is neutral. A profile interval covers less
-often than its level on small campaigns (benchmarks/criteria_coverage.py measures it).
-Every number is in <code>criteria.json</code>; each shot's pulse duration, Arias intensity and
-Newmark slide at k from 0.001 to 10 in <code>criteria_shots.csv</code>.</p>"""
+depends on the impulse alone) over which no prior is neutral; their k is searched up to
+{K_MAX:g}, the largest k assumed (the layer takes no more of the pulse than the sensor records),
+and a set that reaches it says so. A profile interval covers less often than its level on small
+campaigns (benchmarks/criteria_coverage.py measures it). Every number is in
+<code>criteria.json</code>; each shot's pulse duration, Arias intensity and Newmark slide at k
+from {SLIDE_K_GRID[0]:g} to {SLIDE_K_GRID[-1]:g} in <code>criteria_shots.csv</code>.</p>"""
     return html_, f4
 
