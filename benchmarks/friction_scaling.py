@@ -49,6 +49,7 @@ from benchmarks.startup import cpu_model  # noqa: E402
 from dem import kernels as K  # noqa: E402
 from dem.config import NJIT, NJIT_PARALLEL  # noqa: E402
 from dem.engine import run_with_probes  # noqa: E402
+from labkit.atomic import atomic_write_text  # noqa: E402
 
 
 @njit(**NJIT)
@@ -219,9 +220,7 @@ def main(argv=None):
     print(f"on {res['cpu']}, load average at the start {load[0]:.2f}")
     a.out.mkdir(parents=True, exist_ok=True)
     path = a.out / "friction_scaling.json"
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(res, indent=1))
-    tmp.replace(path)
+    atomic_write_text(path, json.dumps(res, indent=1))
     print(f"written: {path}")
 
 
