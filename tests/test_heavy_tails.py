@@ -14,6 +14,8 @@ half their own height for a third of it (2 samples at 50 kS/s); a lone sample is
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from labkit.errors import ReductionError
 from labkit.reduce import ReductionParams, reduce_samples
@@ -141,3 +143,43 @@ def test_min_pulse_s_is_validated():
     for bad in (-1e-4, float("nan"), float("inf")):
         with pytest.raises(ValueError, match="min_pulse_s"):
             ReductionParams(min_pulse_s=bad)
+
+
+@settings(max_examples=60, deadline=None)
+@given(fs=st.floats(31e3, 2e5), tau=st.floats(1e-4, 1e-3), height=st.floats(12.0, 300.0),
+       phase=st.floats(0.0, 1.0), seed=st.integers(0, 2**31))
+def test_any_pulse_the_rule_admits_is_read(fs, tau, height, phase, seed):
+    """A half-sine of any duration from the shortest pulse (0.1 ms) to 1 ms, at any rate
+    above 30 kS/s (where the width test is on), any sampling phase and any height from 12
+    sigma: read as an impact, at the same onset and alpha_peak as with the width test off
+    (the rule changes nothing for a pulse it admits)."""
+    rng = np.random.default_rng(seed)
+    n = int(0.06 * fs)
+    t = np.arange(n) / fs
+    s = t - (0.04 + phase / fs)
+    on = (s >= 0) & (s < tau)
+    x = 0.006 * rng.standard_normal(n)
+    x[on] -= height * 0.006 * np.sin(np.pi * s[on] / tau)
+    r = reduce_samples(x, fs)
+    off = reduce_samples(x, fs, params=ReductionParams(min_pulse_s=0.0))
+    assert (r.i_onset, r.alpha_peak_mps2) == (off.i_onset, off.alpha_peak_mps2)
+
+
+@settings(max_examples=60, deadline=None)
+@given(fs=st.floats(31e3, 2e5), height=st.floats(14.0, 1e4), where=st.floats(0.05, 0.95),
+       seed=st.integers(0, 2**31))
+def test_any_lone_spike_is_refused(fs, height, where, seed):
+    """One sample of any height from 14 sigma (6 above the threshold: the noise on it cannot
+    take it below),
+    anywhere in Gaussian noise, at any rate above
+    30 kS/s: refused as a spike, not taken for an impact (the control: with the width test
+    off, min_pulse_s = 0, the same record is read as a shot)."""
+    rng = np.random.default_rng(seed)
+    n = int(0.06 * fs)
+    x = 0.006 * rng.standard_normal(n)
+    i = int(where * n)
+    x[i] -= height * 0.006
+    with pytest.raises(ReductionError, match="1 sample wide at half its height"):
+        reduce_samples(x, fs)
+    if i * 1.0 / fs > 0.006:  # room for a baseline before it: the rule before reads it
+        assert reduce_samples(x, fs, params=ReductionParams(min_pulse_s=0.0)).i_onset == i
