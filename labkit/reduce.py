@@ -151,8 +151,8 @@ class ReductionParams:
         duration; a third leaves room for the noise and the sampling's phase), 2 samples at
         50 kS/s. A lone sample is a spike of the noise or the recorder: a record whose
         largest excursion is one is rejected, and a lone sample is no onset. 0: no such
-        test (below 1 / (PULSE_WIDTH_FRACTION min_pulse_s), 30 kS/s at 0.1 ms, it asks for
-        one sample, so none).
+        test; none either where the shortest pulse spans fewer than
+        :data:`PULSE_MIN_SAMPLES` samples (below 40 kS/s at 0.1 ms).
     expected_polarity : int
         -1 (negative spike, the paper), +1, or 0 for no check.
     peak_sign : {'largest', 'declared'}
@@ -372,10 +372,19 @@ def leading_noise(x: np.ndarray, fs: float, params: ReductionParams = ReductionP
 PULSE_WIDTH_FRACTION = 1.0 / 3.0
 
 
+#: The width test applies where the shortest pulse spans at least this many samples [-] (40
+#: kS/s at 0.1 ms): at 31 kS/s, where it spans 3.1, the sampled flanks of such a pulse lie near
+#: half its height and the noise took both below in 13 of 400 at 12 sigma (none from 35 kS/s;
+#: measured, and found first by tests/test_heavy_tails.py's hypothesis test).
+PULSE_MIN_SAMPLES = 4.0
+
+
 def pulse_width_samples(min_pulse_s: float, fs: float) -> int:
     """Fewest samples above half its height an excursion must hold to be a pulse at ``fs``
     [Hz], for pulses of at least ``min_pulse_s`` [s]; 1 (no test) where the rate does not
-    resolve them."""
+    resolve them (fewer than :data:`PULSE_MIN_SAMPLES` samples in the shortest pulse)."""
+    if min_pulse_s * fs < PULSE_MIN_SAMPLES:
+        return 1
     return max(1, int(math.ceil(PULSE_WIDTH_FRACTION * min_pulse_s * fs - 1e-9)))
 
 

@@ -146,13 +146,16 @@ def test_min_pulse_s_is_validated():
 
 
 @settings(max_examples=60, deadline=None)
-@given(fs=st.floats(31e3, 2e5), tau=st.floats(1e-4, 1e-3), height=st.floats(12.0, 300.0),
+@given(fs=st.floats(40e3, 2e5), tau=st.floats(1e-4, 1e-3), height=st.floats(12.0, 300.0),
        phase=st.floats(0.0, 1.0), seed=st.integers(0, 2**31))
 def test_any_pulse_the_rule_admits_is_read(fs, tau, height, phase, seed):
     """A half-sine of any duration from the shortest pulse (0.1 ms) to 1 ms, at any rate
-    above 30 kS/s (where the width test is on), any sampling phase and any height from 12
-    sigma: read as an impact, at the same onset and alpha_peak as with the width test off
-    (the rule changes nothing for a pulse it admits)."""
+    from 40 kS/s (where the width test is on), any sampling phase and any height from 12
+    sigma: read as with the width test off, the same onset and alpha_peak (the rule changes
+    nothing for a pulse it admits; where the sampled top of a short, weak pulse falls below
+    the 8-sigma threshold both readings refuse it). The test first ran from 31 kS/s and found
+    a 0.1 ms pulse there refused as a spike: the rule now starts where the shortest pulse
+    spans 4 samples (labkit.reduce.PULSE_MIN_SAMPLES)."""
     rng = np.random.default_rng(seed)
     n = int(0.06 * fs)
     t = np.arange(n) / fs
@@ -160,20 +163,24 @@ def test_any_pulse_the_rule_admits_is_read(fs, tau, height, phase, seed):
     on = (s >= 0) & (s < tau)
     x = 0.006 * rng.standard_normal(n)
     x[on] -= height * 0.006 * np.sin(np.pi * s[on] / tau)
+    try:
+        off = reduce_samples(x, fs, params=ReductionParams(min_pulse_s=0.0))
+    except ReductionError:
+        with pytest.raises(ReductionError):
+            reduce_samples(x, fs)
+        return
     r = reduce_samples(x, fs)
-    off = reduce_samples(x, fs, params=ReductionParams(min_pulse_s=0.0))
     assert (r.i_onset, r.alpha_peak_mps2) == (off.i_onset, off.alpha_peak_mps2)
 
 
 @settings(max_examples=60, deadline=None)
-@given(fs=st.floats(31e3, 2e5), height=st.floats(14.0, 1e4), where=st.floats(0.05, 0.95),
+@given(fs=st.floats(40e3, 2e5), height=st.floats(14.0, 1e4), where=st.floats(0.05, 0.95),
        seed=st.integers(0, 2**31))
 def test_any_lone_spike_is_refused(fs, height, where, seed):
     """One sample of any height from 14 sigma (6 above the threshold: the noise on it cannot
-    take it below),
-    anywhere in Gaussian noise, at any rate above
-    30 kS/s: refused as a spike, not taken for an impact (the control: with the width test
-    off, min_pulse_s = 0, the same record is read as a shot)."""
+    take it below), anywhere in Gaussian noise, at any rate from 40 kS/s: refused as a spike,
+    not taken for an impact (the control: with the width test off, min_pulse_s = 0, the same
+    record is read as a shot)."""
     rng = np.random.default_rng(seed)
     n = int(0.06 * fs)
     x = 0.006 * rng.standard_normal(n)
@@ -183,3 +190,13 @@ def test_any_lone_spike_is_refused(fs, height, where, seed):
         reduce_samples(x, fs)
     if i * 1.0 / fs > 0.006:  # room for a baseline before it: the rule before reads it
         assert reduce_samples(x, fs, params=ReductionParams(min_pulse_s=0.0)).i_onset == i
+
+
+def test_the_width_test_starts_where_the_shortest_pulse_spans_four_samples():
+    from labkit.reduce import pulse_width_samples
+
+    assert pulse_width_samples(1e-4, 39_999.0) == 1  # no test
+    assert pulse_width_samples(1e-4, 40_000.0) == 2
+    assert pulse_width_samples(1e-4, 5e4) == 2  # the lab's rate
+    assert pulse_width_samples(1e-4, 1e5) == 4
+    assert pulse_width_samples(0.0, 5e4) == 1
