@@ -44,11 +44,9 @@ from numba import njit
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from benchmarks.dem_throughput import impact_start, make_bed  # noqa: E402
-from benchmarks.friction_pass import _alternating  # noqa: E402
+from benchmarks.friction_pass import _alternating, friction_state  # noqa: E402
 from benchmarks.startup import cpu_model  # noqa: E402
 from dem import kernels as K  # noqa: E402
-from dem.engine import run_with_probes  # noqa: E402
 from dem.kernels import friction as KF  # noqa: E402
 from dem.kernels.laws import _half_normal, _tangential  # noqa: E402
 
@@ -241,14 +239,10 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=15)
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "benchmarks")
     a = ap.parse_args(argv)
-    numba.set_num_threads(1)
-    bed = make_bed(32768, ROOT / "benchmarks" / ".cache")
-    _, sim, pos, zs = impact_start(bed, 32768, "hooke+friction", 1)
-    run_with_probes(sim, 200, pos[:2], zs)
+    _, sim, rows, consts = friction_state()
     s, fr = sim.state, sim.scene.friction
     hist0, valid0 = sim.hist_h.copy(), sim.hvalid.copy()
-    common = (s.x, s.v, s.w, s.r, sim.inv2r, sim.hstart, sim.hnbr, sim.damp, sim.reff, sim.law,
-              sim.kn, sim.estar, fr.tangential_stiffness_ratio, fr.mu_pp, sim.dt)
+    common = (*rows, *consts)
     # the contact list: the half-list entries with a spring, in the half list's order
     p = np.flatnonzero(valid0 & 1)
     rows = np.repeat(np.arange(s.n, dtype=np.uint32), np.diff(sim.hstart))

@@ -197,6 +197,23 @@ def _step_parts(bed, threads, steps):
     return out
 
 
+def friction_state(count: int = 32768):
+    """The state the friction benchmarks time (this one, contact_list.py, friction_scaling.py):
+    the paper bed (benchmarks/dem_throughput.py, cached) with the 1 g projectile at 40 m/s,
+    after its 200 warm-up steps with friction, on 1 thread. Returns (bed, sim, rows, consts):
+    the bed's checkpoint, the Simulation, and the friction pass's leading arguments, the
+    per-particle and per-entry arrays (x, v, w, r, inv2r, hstart, hnbr, damp, reff) and the
+    constants (law, kn, estar, kt ratio, mu, dt)."""
+    numba.set_num_threads(1)
+    bed = make_bed(count, ROOT / "benchmarks" / ".cache")
+    _, sim, pos, zs = impact_start(bed, count, "hooke+friction", 1)
+    run_with_probes(sim, 200, pos[:2], zs)
+    s, fr = sim.state, sim.scene.friction
+    rows = (s.x, s.v, s.w, s.r, sim.inv2r, sim.hstart, sim.hnbr, sim.damp, sim.reff)
+    consts = (sim.law, sim.kn, sim.estar, fr.tangential_stiffness_ratio, fr.mu_pp, sim.dt)
+    return bed, sim, rows, consts
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=15)
@@ -204,15 +221,11 @@ def main(argv=None):
     ap.add_argument("--steps", type=int, default=1000)
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "benchmarks")
     a = ap.parse_args(argv)
-    numba.set_num_threads(1)
-    bed = make_bed(32768, ROOT / "benchmarks" / ".cache")
-    _, sim, pos, zs = impact_start(bed, 32768, "hooke+friction", 1)
-    run_with_probes(sim, 200, pos[:2], zs)
+    bed, sim, rows, consts = friction_state()
     s, fr = sim.state, sim.scene.friction
     hist, valid = sim.hist_h.copy(), sim.hvalid.copy()
     f, tq, mo = np.zeros_like(sim.f), np.zeros_like(sim.tq), np.zeros_like(sim.maxov)
-    common = (s.x, s.v, s.w, s.r, sim.inv2r, sim.hstart, sim.hnbr, sim.damp, sim.reff, sim.law,
-              sim.kn, sim.estar, fr.tangential_stiffness_ratio, fr.mu_pp, sim.dt)
+    common = (*rows, *consts)
     n_entries = len(sim.hnbr)
     n_contacts = int((valid & 1).sum())
 

@@ -43,12 +43,10 @@ from numba import njit, prange
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from benchmarks.dem_throughput import impact_start, make_bed  # noqa: E402
-from benchmarks.friction_pass import _alternating  # noqa: E402
+from benchmarks.friction_pass import _alternating, friction_state  # noqa: E402
 from benchmarks.startup import cpu_model  # noqa: E402
 from dem import kernels as K  # noqa: E402
 from dem.config import NJIT, NJIT_PARALLEL  # noqa: E402
-from dem.engine import run_with_probes  # noqa: E402
 from labkit.atomic import atomic_write_text  # noqa: E402
 
 
@@ -109,15 +107,10 @@ def main(argv=None):
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "benchmarks")
     a = ap.parse_args(argv)
     load = os.getloadavg()
-    numba.set_num_threads(1)
-    bed = make_bed(32768, ROOT / "benchmarks" / ".cache")
-    _, sim, pos, zs = impact_start(bed, 32768, "hooke+friction", 1)
-    run_with_probes(sim, 200, pos[:2], zs)
-    s, fr = sim.state, sim.scene.friction
+    _, sim, rows, consts = friction_state()
+    s = sim.state
     hist, valid = sim.hist_h.copy(), sim.hvalid.copy()
     f, tq, mo = np.zeros_like(sim.f), np.zeros_like(sim.tq), np.zeros_like(sim.maxov)
-    rows = (s.x, s.v, s.w, s.r, sim.inv2r, sim.hstart, sim.hnbr, sim.damp, sim.reff)
-    consts = (sim.law, sim.kn, sim.estar, fr.tangential_stiffness_ratio, fr.mu_pp, sim.dt)
     common = (*rows, *consts)
     pf = bool(sim.prefetch)
     n_contacts = int((valid & 1).sum())
