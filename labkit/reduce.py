@@ -385,7 +385,7 @@ def pulse_width_samples(min_pulse_s: float, fs: float) -> int:
     resolve them (fewer than :data:`PULSE_MIN_SAMPLES` samples in the shortest pulse)."""
     if min_pulse_s * fs < PULSE_MIN_SAMPLES:
         return 1
-    return max(1, int(math.ceil(PULSE_WIDTH_FRACTION * min_pulse_s * fs - 1e-9)))
+    return int(math.ceil(PULSE_WIDTH_FRACTION * min_pulse_s * fs - 1e-9))  # >= 2 here
 
 
 def half_height_width(dev: np.ndarray, i: int) -> int:
@@ -819,9 +819,10 @@ def _time_column_name(tr) -> str:
 
 
 def _short_record_hint(tr, message: str) -> str:
-    """Where a file's record leaves no room for a baseline or holds no impact (at its rate
-    read from the file, no pulse is as wide as the shortest), and lasts less than :data:`SHORT_RECORD_S`, the
-    likely cause: a time column in another unit than its header says."""
+    """Where a file's record leaves no room for a baseline or holds no impact (at the rate
+    read from the file, no pulse is as wide as the shortest), and lasts less than
+    :data:`SHORT_RECORD_S`, the likely cause: a time column in another unit than its header
+    says."""
     fs = float(tr.stats.sampling_rate)
     duration = tr.stats.npts / fs
     if (not message.startswith(("no room for a baseline", "no impact found"))

@@ -65,7 +65,6 @@ def _kick_drift(x, v, f, inv_m, g, drag, half_dt, dt, active, x_ref, disp2):
     return disp2.max() if n else 0.0
 
 
-
 @njit(**NJIT)
 def _scan(x, r, active, maxov, planes, radii, top):
     """One pass for the engine's periodic check: (i_maxov, i_nonfinite, plane k and particle

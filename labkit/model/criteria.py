@@ -503,7 +503,7 @@ def fit_criterion(name: str, features, theta_deg, collapse, theta_m_deg,
     pos = (m0 > 0) & (meas > 0)
     flip = m0[pos] / meas[pos]
     k_top = 4.0 * float(flip.max()) if flip.size else 1.0
-    if name in ("newmark", "impulse"):
+    if has_p:  # newmark and impulse: k at most K_MAX, the search and the maximum alike
         k_top = K_MAX
     s_max = max(float(np.max(np.abs(m0))), 1e-6)
     if has_p:  # the largest threshold any shot reaches at k_top, at the lowest level
