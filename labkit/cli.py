@@ -622,6 +622,8 @@ def criteria_text(cmp: dict) -> list[str]:
         lines.append(f"{name:9} {k:28} {thr:34} {_g(f['s_mps2']):>9} {f['loglik']:8.2f} "
                      f"{f['aic']:8.2f} {d:6.2f} {len(f['misclassified'])} of {f['n']}")
     lines.append(f"verdict: {cmp['verdict']}")
+    if cmp.get("peak_or_time_course"):
+        lines.append(f"peak or time course: {cmp['peak_or_time_course']['verdict']}")
     for name, f in cmp["criteria"].items():
         if f["status"] != "too_few" and f["message"] != "maximum likelihood":
             lines.append(f"note: {name}: {f['message']}")

@@ -74,6 +74,22 @@ def half_sine_newmark(A: float, y: float, T: float) -> float:
     return x(T) + v(T) ** 2 / (2.0 * y)
 
 
+#: Campaign designs for the criteria (issue 24): name -> (generating criterion, pulse
+#: durations [s], inclinations below theta_m [deg]). A lab shoots where the outcome changes:
+#: under the sliding block at D_c = 10 nm that boundary lies nearer theta_m than under the
+#: peak (a slide of 10 nm needs k alpha_peak 1.2-3.2 times a_c for pulses of 1-0.25 ms and
+#: 7-13 times for 0.1 ms, at alpha_peak 5-11 m/s2),
+#: so the design that straddles it is 0.05-2 deg below theta_m, the peak's 0.2-4 deg;
+#: 0.1-1 ms is the lab's range of durations, 0.25-1 ms the issue's smallest spread (4x).
+CRITERION_DESIGNS = {
+    "peak": ("peak", (0.1e-3, 1e-3), (0.2, 4.0)),
+    "newmark": ("newmark", (0.1e-3, 1e-3), (0.05, 2.0)),
+    "newmark-4x": ("newmark", (0.25e-3, 1e-3), (0.05, 2.0)),
+    "newmark-0.2deg": ("newmark", (0.25e-3, 1e-3), (0.2, 4.0)),
+    "newmark-1ms": ("newmark", (1e-3, 1e-3), (0.05, 2.0)),
+}
+
+
 def criterion_campaign(rng: np.random.Generator, criterion: str = "peak", k: float = 0.034,
                        s: float = 0.02, d_c: float = 1e-8, theta_m: float = 68.4,
                        n_shots: int = 60, durations: tuple = (0.25e-3, 1e-3),

@@ -16,6 +16,7 @@ import math
 
 import numpy as np
 import pytest
+from scipy import special
 from scipy.integrate import solve_ivp
 
 from labkit.cli import main
@@ -28,7 +29,16 @@ from labkit.model import (
     newmark_displacement,
     pulse_features,
 )
-from labkit.model.criteria import K_MAX, LEVEL_FRACTIONS, _invert
+from labkit.model.block import collapse_margin
+from labkit.model.criteria import (
+    K_MAX,
+    LEVEL_FRACTIONS,
+    _criterion_nll,
+    _demand,
+    _invert,
+    _log_ndtr,
+    _stack,
+)
 from tests.independent_campaigns import G, criterion_campaign, half_sine_newmark
 
 FS = 5e4  # the lab's sampling rate [Hz]
@@ -153,6 +163,44 @@ def _features(alpha, tau, rng, noise=6e-3):
     t = np.arange(int(5e-3 * FS)) / FS
     return [pulse_features(np.where(t < T, a * np.sin(np.pi * t / T), 0.0)
                            + rng.normal(0, noise, t.size), FS) for a, T in zip(alpha, tau, strict=True)]
+
+
+def test_log_ndtr_is_scipys():
+    """The compiled log Phi(z) against scipy.special.log_ndtr (Cephes' ndtr and its
+    asymptotic series) over z = -1e4 .. 40, through both switches (0, -20): 1e-13 relative
+    (measured: at most 5.7e-14 apart, where erfc's tail is ~1e-114, z = 22.6)."""
+    z = np.concatenate([np.linspace(-40, 40, 20001), -np.geomspace(1, 1e4, 2001),
+                        np.nextafter(np.array([0.0, -20.0]), [np.inf, -np.inf]),
+                        np.array([0.0, -20.0])])
+    ours = np.array([_log_ndtr(v) for v in z])
+    ref = special.log_ndtr(z)
+    # (from z = 37.7 scipy returns -0.0 where the tail's log is a subnormal number)
+    assert np.all(np.abs(ours - ref) <= 1e-13 * np.abs(ref) + 1e-300)
+
+
+@pytest.mark.parametrize("name", ["peak", "arias", "newmark", "impulse"])
+def test_compiled_likelihood_is_the_numpy_one(name):
+    """fit_criterion's likelihood, one compiled pass over the shots, against the plain numpy
+    expression it replaced (the criterion's demand from the tables, collapse_margin, scipy's
+    log_ndtr) at random parameters, theta_m per shot: 1e-12 relative."""
+    rng = np.random.default_rng(3)
+    alpha, tau, th, y, tm, sem = criterion_campaign(rng, "newmark", d_c=1e-8)
+    feats = _features(alpha, tau, rng)
+    peak, arias, nm, imp, alpha_pk = _stack(feats)
+    sign = np.where(y, 1.0, -1.0)
+    meas = np.sqrt(arias) if name == "arias" else alpha_pk
+    code = {"peak": 0, "arias": 0, "newmark": 1, "impulse": 2}[name]
+    table = imp if name == "impulse" else nm
+    for _ in range(50):
+        k, s = 10 ** rng.uniform(-3, 0), 10 ** rng.uniform(-4, 0)
+        p = 10 ** rng.uniform(-12, -6) if name == "newmark" else 10 ** rng.uniform(-9, -3)
+        tms = tm + rng.normal(0, 0.5, th.size)
+        mu = np.tan(np.deg2rad(tms))
+        d = _demand(name, k, p, peak, arias, nm, imp, mu, alpha_pk) - collapse_margin(th, tms)
+        ref = -special.log_ndtr(sign * d / s).sum()
+        got = _criterion_nll(code, k, s, p, tms, th, sign, meas, peak, table,
+                             LEVEL_FRACTIONS, G)
+        assert got == pytest.approx(ref, rel=1e-12)
 
 
 def test_peak_criterion_is_k_from_the_shots():
@@ -288,3 +336,112 @@ def test_slide_against_motion_reads_labkits_table(tmp_path):
     # the peak's excess at one theta is a monotone map of alpha_peak: the same rank order
     assert rows[0.1][RHO_PEAK] == pytest.approx(sm["peak_rank_correlation"])
     assert slide_against_motion(impacts, tmp_path / "none") is None
+
+
+def test_motion_time_course_of_known_motions(tmp_path):
+    """dem's reading of when the layer moves (campaign_report.motion_time_course) on motions
+    whose answers are known in closed form: a layer accelerating uniformly from the impact,
+    x = t^2 (half its last displacement at T / sqrt(2), 19 % over the last tenth, (w / T)^2
+    within a window w), and one that moves only within the window and then rests (all of it
+    within; half at w / 2 for x linear in t there; none over the last tenth). The window is
+    the campaign.toml's search window on the lab's clock, converted to the DEM's by
+    lab_time_scale; labkit's slides ranked as the displacement within the window give 1."""
+    import pandas as pd
+
+    from dem.wetlayer.campaign_report import motion_time_course
+    from dem.wetlayer.layer import lab_time_scale
+
+    camp = tmp_path / "c"
+    (camp / "dem" / "shots").mkdir(parents=True)
+    win_lab, dp = 4e-3, 3e-3  # search window [s, lab clock]; projectile diameter [m]
+    (camp / "campaign.toml").write_text(f"[reduction]\nsearch_window_s = {win_lab}\n")
+    w = win_lab / lab_time_scale(dp)  # the window on the DEM's clock [s]
+    T = 50 * w
+    t = np.linspace(T / 250, T, 250)
+    motions = {"A": ("collapse", 1e-2 * (t / T) ** 2),
+               "B": ("crater", 1e-4 * np.clip(t / w, 0, 1)),
+               "C": ("crater", 3e-4 * np.clip(t / w, 0, 1))}
+    impacts = []
+    for rid, (outcome, x) in motions.items():
+        p = camp / "dem" / "shots" / f"{rid}.npz"
+        np.savez(p, motion_t_s=t, motion_downslope_m=x)
+        impacts.append({"run_id": rid, "outcome": outcome, "projectile_d_m": dp,
+                        "dem_path": str(tmp_path / "elsewhere" / p.name),  # moved: found beside
+                        "mean_downslope_d": x[-1] / 1e-3, "spec": {"grain_d_m": 1e-3}})
+    tc = motion_time_course(camp, impacts)
+    rows = {r["run_id"]: r for r in tc["rows"]}
+    assert tc["window_dem_s"] == pytest.approx(w)
+    assert rows["A"]["t50_windows"] == pytest.approx(50 / math.sqrt(2), rel=1e-3)
+    assert rows["A"]["last_tenth"] == pytest.approx(0.19, rel=1e-3)
+    assert rows["A"]["window_m"] / rows["A"]["final_m"] == pytest.approx(1 / 2500, rel=0.05)
+    assert rows["B"]["window_m"] == pytest.approx(rows["B"]["final_m"])
+    assert rows["B"]["t50_windows"] == pytest.approx(0.5, rel=1e-3)
+    assert rows["B"]["last_tenth"] == 0.0
+    summ = {r["outcome"]: r for r in tc["summary"]}
+    assert summ["crater"]["within the pulse's window, median [% of the end's]"] == 100.0
+    # labkit's slides: ranked as the displacement within the window (B < C < A there)
+    pd.DataFrame({"run_id": ["A", "B", "C"], "theta_deg": 60.0, "theta_m_deg": 68.0,
+                  "outcome": ["collapse", "crater", "crater"],
+                  "alpha_peak_mps2": [3.0, 1.0, 2.0], "duration_s": 5e-4,
+                  "slide_m_k0.5": [3e-9, 1e-9, 2e-9]}).to_csv(tmp_path / "criteria_shots.csv",
+                                                              index=False)
+    tc = motion_time_course(camp, impacts, tmp_path)
+    assert tc["k"] == 0.5 and tc["n_ranked"] == 3
+    assert tc["rho_end"] == pytest.approx(1.0)  # A > C > B at the end too
+    assert motion_time_course(tmp_path / "nowhere", impacts) is None
+
+
+def _fit(aic, threshold_low=float("nan")):
+    return {"aic": aic, "threshold_low": threshold_low}
+
+
+def test_peak_or_time_course_rule():
+    """The family verdict (labkit.model.criteria.peak_or_time_course): the time course when
+    its best criterion's AIC is more than 2 below the peak's; the peak when every time-course
+    criterion is more than 2 above it or nests it without lowering the AIC (newmark and
+    impulse at D_c -> 0 are the peak plus one parameter: +2.00); else the shots cannot tell."""
+    from labkit.model import peak_or_time_course
+
+    nest = {"peak": _fit(10.0), "newmark": _fit(12.0, 0.0), "impulse": _fit(12.0, 0.0),
+            "arias": _fit(25.0)}
+    v = peak_or_time_course(nest)
+    assert v["preferred"] == "peak" and v["delta_aic"] == pytest.approx(-2.0)
+    assert "nest the peak" in v["verdict"]
+    v = peak_or_time_course({**nest, "arias": _fit(11.0)})  # arias within 2: cannot tell
+    assert v["preferred"] is None and v["best_time_course"] == "arias"
+    v = peak_or_time_course({**nest, "newmark": _fit(9.0, 1e-9)})  # lowers the AIC by 1
+    assert v["preferred"] is None
+    v = peak_or_time_course({**nest, "newmark": _fit(7.5, 1e-9)})
+    assert v["preferred"] == "time course" and v["best_time_course"] == "newmark"
+    assert "2.5 below the peak's" in v["verdict"]
+    v = peak_or_time_course({**nest, "arias": _fit(float("nan")),
+                             "newmark": _fit(float("nan")), "impulse": _fit(float("nan"))})
+    assert v["preferred"] is None and "not compared" in v["verdict"]
+
+
+@pytest.mark.parametrize("family, expect, at_least", [
+    ("newmark", "time course", 10), ("peak", "peak", 7), ("newmark-1ms", None, 10)])
+def test_peak_or_time_course_on_campaigns_of_known_criterion(family, expect, at_least):
+    """On campaigns of the independent generator with 60 shots (the benchmark's designs,
+    tests/independent_campaigns.CRITERION_DESIGNS; 10 seeded campaigns each): under the
+    sliding block with durations of 0.1-1 ms, the time course is preferred over the peak in
+    every one (benchmarks/criteria_coverage.py, 40 campaigns: 1.00); under the peak criterion
+    the peak in at least 7 of 10 (benchmark: 0.80; the nested criteria lower the AIC by chance,
+    7.9 % each at the boundary); with one duration (1 ms) for every shot, the comparison
+    cannot tell the criteria apart in every one (benchmark: 1.00). The benchmark measures the
+    rates; this pins them at fixed seeds."""
+    from tests.independent_campaigns import CRITERION_DESIGNS
+
+    gen, durations, below = CRITERION_DESIGNS[family]
+    got = []
+    for i in range(10):
+        rng = np.random.default_rng([2412, i])
+        alpha, tau, th, y, tm, sem = criterion_campaign(rng, gen, durations=durations,
+                                                        below_deg=below)
+        cmp = compare_criteria(_features(alpha, tau, rng), th, y, tm, theta_m_err_deg=sem)
+        got.append(cmp["peak_or_time_course"]["preferred"] if expect else
+                   cmp["distinguishable"])
+    if expect is None:
+        assert got.count(False) >= at_least, got
+    else:
+        assert got.count(expect) >= at_least, got

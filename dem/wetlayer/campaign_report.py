@@ -29,7 +29,8 @@ from ..files import atomic_write_text  # noqa: E402
 from ..state import FIXED  # noqa: E402
 from ..threads import cpu_model  # noqa: E402
 
-__all__ = ["write_campaign_report", "slide_against_motion", "PAPER_THETA_M"]
+__all__ = ["write_campaign_report", "slide_against_motion", "motion_time_course",
+           "PAPER_THETA_M"]
 
 #: The paper's tilt tests: the dry pile's surface flow, and the plateau mean of theta_m for
 #: 0.0069 <= W <= 0.020 [deg] (Sec. 3).
@@ -502,6 +503,115 @@ def slide_against_motion(impacts, labkit_report) -> dict | None:
             "peak_rank_correlation": peak_rho}
 
 
+def _shot_npz(campaign: Path, s: dict) -> Path:
+    """A shot's arrays: where its record says, else beside its json in the campaign."""
+    p = Path(s["dem_path"])
+    return p if p.exists() else Path(campaign) / "dem" / "shots" / p.name
+
+
+def motion_time_course(campaign, impacts, labkit_report=None) -> dict | None:
+    """When the layer moves after a shot, against when the sliding block can (issue 24).
+
+    A block driven by the pulse (labkit's Newmark slide) moves only while the pulse lasts and
+    while it decelerates after: labkit computes it from the record within labkit's search
+    window (the campaign.toml's ``[reduction] search_window_s``, on the lab's clock: 10
+    projectile contact times from the impact). Here each shot's own record of the layer's mean
+    downslope displacement against time (``motion_t_s``, ``motion_downslope_m``, sampled about
+    every 1 ms of the DEM's clock) is read at the end of that window, converted to the DEM's
+    clock (:func:`~dem.wetlayer.layer.lab_time_scale`), as a fraction of its displacement at
+    the end of the shot, and the time at which it reaches half of it, in windows. With
+    labkit's report, the rank correlation of its Newmark slide (at the best k of
+    :func:`slide_against_motion`) with the displacement within the window, beside that with the
+    displacement at the end. None when the campaign has no search window or no moving shot.
+    """
+    import tomllib
+
+    from scipy.stats import spearmanr
+
+    from .layer import lab_time_scale
+
+    toml = Path(campaign) / "campaign.toml"
+    if not toml.exists():
+        return None
+    win_lab = tomllib.loads(toml.read_text()).get("reduction", {}).get("search_window_s")
+    if not win_lab:
+        return None
+    rows = []
+    for s in impacts:
+        with np.load(_shot_npz(campaign, s)) as z:
+            if "motion_t_s" not in z.files:
+                continue
+            t = np.concatenate([[0.0], z["motion_t_s"]])
+            x = np.concatenate([[0.0], z["motion_downslope_m"]])
+        win = float(win_lab) / lab_time_scale(s["projectile_d_m"])
+        fin = float(x[-1])
+        if not fin > 0:
+            continue
+        i = int(np.argmax(x >= 0.5 * fin))
+        t50 = float(np.interp(0.5 * fin, x[i - 1:i + 1], t[i - 1:i + 1])) if i > 0 else 0.0
+        last = float(np.interp(0.9 * t[-1], t, x))
+        rows.append({"run_id": s["run_id"], "outcome": s["outcome"], "final_m": fin,
+                     "window_m": float(np.interp(win, t, x)), "t50_windows": t50 / win,
+                     "last_tenth": (fin - last) / fin, "end_windows": float(t[-1]) / win,
+                     "window_s": win, "t": t / win, "x": x / fin,
+                     "sample_windows": float(np.median(np.diff(t[1:]))) / win})
+    if not rows:
+        return None
+    summary = []
+    for o in ("collapse", "crater"):
+        r = [v for v in rows if v["outcome"] == o]
+        if r:
+            frac = [v["window_m"] / v["final_m"] for v in r]
+            summary.append({"outcome": o, "shots": len(r),
+                            "within the pulse's window, median [% of the end's]":
+                                100 * float(np.median(frac)),
+                            "within the window, largest [%]": 100 * float(np.max(frac)),
+                            "half of it reached after, median [windows]":
+                                float(np.median([v["t50_windows"] for v in r])),
+                            "half reached, earliest [windows]":
+                                float(np.min([v["t50_windows"] for v in r])),
+                            "gained over the shot's last tenth, median [%]":
+                                100 * float(np.median([v["last_tenth"] for v in r]))})
+    out = {"rows": rows, "summary": summary, "window_lab_s": float(win_lab),
+           "window_dem_s": float(np.median([v["window_s"] for v in rows])),
+           "sample_windows": float(np.median([v["sample_windows"] for v in rows])),
+           "end_windows": float(np.median([v["end_windows"] for v in rows]))}
+    sm = slide_against_motion(impacts, labkit_report)
+    if sm is not None and sm["best"] is not None:
+        import pandas as pd
+
+        tab = pd.read_csv(Path(labkit_report) / "criteria_shots.csv")
+        slide = dict(zip(tab["run_id"], tab[f"slide_m_k{sm['best']['k']:.4g}"], strict=True))
+        both = [v for v in rows if v["run_id"] in slide]
+        if len(both) >= 3:
+            d = np.array([slide[v["run_id"]] for v in both], float)
+            out["k"] = sm["best"]["k"]
+            out["rho_window"] = float(spearmanr(d, [v["window_m"] for v in both]).statistic)
+            out["rho_end"] = float(spearmanr(d, [v["final_m"] for v in both]).statistic)
+            out["n_ranked"] = len(both)
+    return out
+
+
+def _fig_motion(tc, out: Path) -> Path | None:
+    """The layer's displacement against time after each shot, as a fraction of its last."""
+    if tc is None:
+        return None
+    fig, ax = plt.subplots(figsize=(6, 4.0))
+    for v in tc["rows"]:
+        c = "C3" if v["outcome"] == "collapse" else "C0"
+        ax.plot(np.maximum(v["t"][1:], 1e-2), v["x"][1:], color=c, lw=0.6, alpha=0.5)
+    ax.axvspan(1e-2, 1.0, color="0.9", zorder=0)
+    ax.plot([], [], color="C3", label="collapse")
+    ax.plot([], [], color="C0", label="crater")
+    ax.set(xscale="log", xlim=(0.1, None),
+           xlabel="time after the impact [labkit's search windows, "
+                  f"{tc['window_dem_s'] * 1e3:.2g} ms of the DEM's clock]",
+           ylabel="the layer's mean downslope displacement\n[fraction of the shot's last]")
+    ax.set_title("grey: the pulse's window, where the sliding block moves", fontsize=9)
+    ax.legend(fontsize=7, loc="upper left")
+    return _save(fig, out / "motion_time_course")
+
+
 def _fig_slide(sm, out: Path) -> Path | None:
     pr = sm["pairs"]
     if pr is None:
@@ -545,9 +655,11 @@ def _criteria_html(labkit_report, sm) -> str:
                      "log-likelihood": f.get("loglik"), "AIC": f.get("aic"),
                      "AIC above the lowest": cj["delta_aic"].get(name),
                      "misclassified": f"{len(f.get('misclassified') or [])} of {f.get('n')}"})
+    ptc = cj.get("peak_or_time_course") or {}
     text = (f"<p>labkit's comparison of the criteria on this campaign's shots (its "
-            f"<code>criteria.json</code>): <b>{html.escape(cj['verdict'])}</b>.</p>"
-            + _table(rows))
+            f"<code>criteria.json</code>): <b>{html.escape(cj['verdict'])}</b>."
+            + (f" The peak or the pulse's time course: <b>{html.escape(ptc['verdict'])}</b>."
+               if ptc else "") + "</p>" + _table(rows))
     if sm is not None and sm["best"] is not None:
         b = sm["best"]
         text += (f"<p>The sliding block against the layer's own motion, over {sm['n']} shots: "
@@ -564,6 +676,26 @@ def _criteria_html(labkit_report, sm) -> str:
         shown = [{c: v for c, v in r.items() if c != "shots"} for i, r in enumerate(sm["rows"])
                  if r["sliding"] > 0 and (i % 2 == 0 or r is b)]
         text += _table(shown)
+    return text
+
+
+def _time_course_html(tc) -> str:
+    if tc is None:
+        return ""
+    text = (f"<p>When the layer moves. labkit's sliding block moves only within the record it "
+            f"reads, the pulse's window ({tc['window_lab_s'] * 1e3:.3g} ms on the lab's clock, "
+            f"{tc['window_dem_s'] * 1e3:.3g} ms on the DEM's); the DEM records the layer's own "
+            f"mean downslope displacement after each shot (one sample per "
+            f"{tc['sample_windows']:.2g} windows, to the shot's end at "
+            f"{tc['end_windows']:.3g} windows). Of each shot's displacement at its end, the "
+            "share reached within that window, when half of it is reached, and the share "
+            "gained over the shot's last tenth (about 19 % for a layer still accelerating "
+            "uniformly, whose half-time the shot's length sets; 0 for one at rest):</p>"
+            + _table(tc["summary"]))
+    if "rho_window" in tc:
+        text += (f"<p>Over {tc['n_ranked']} shots, labkit's Newmark slide at k = {tc['k']:.3g} "
+                 f"ranks the layer's displacement within the window {tc['rho_window']:.2f} "
+                 f"and at the end of the shot {tc['rho_end']:.2f} (Spearman).</p>")
     return text
 
 
@@ -691,12 +823,21 @@ def write_campaign_report(campaign_dir, report_dir, labkit_report=None) -> Path:
         figs.append((f, "Base records of the fastest crater and the fastest collapse."))
     sm = slide_against_motion(impacts, labkit_report)
     criteria_html = _criteria_html(labkit_report, sm)
+    tc = motion_time_course(campaign, impacts, labkit_report)
+    criteria_html += _time_course_html(tc)
     f = _fig_slide(sm, out) if sm is not None else None
     if f:
         figs.append((f, "Each shot's Newmark slide, computed by labkit from its sensor record "
                          "at the k whose slides rank the shots most like the layer's own "
                          "motion, against that motion (the DEM's mean downslope displacement "
                          "after the shot)."))
+    f = _fig_motion(tc, out)
+    if f:
+        figs.append((f, "The layer's mean downslope displacement after each shot (the DEM's "
+                         "own record of it), as a fraction of its displacement at the end of "
+                         "the shot, against the time since the impact in labkit's search "
+                         "windows (grey: the first; the sliding block labkit computes moves "
+                         "within it)."))
     per_w = []
     for W in sorted({s["W"] for s in impacts}):
         sw = [s for s in impacts if s["W"] == W]

@@ -32,6 +32,7 @@ from .campaign_report import (  # noqa: E402
     _table,
     k_scan,
     lab_alphas,
+    motion_time_course,
     outcome_by_distance,
     outcome_legend,
     slide_against_motion,
@@ -237,6 +238,17 @@ def _slide_said(r) -> str:
     return f"{b[RHO]:.2f} at k = {b['k']:.3g} ({b[RHO_PEAK]:.2f}), {sm['n']} shots"
 
 
+def _time_course_said(study: Path, r) -> str:
+    """How much of the layer's motion after a shot falls within the pulse's window."""
+    tc = motion_time_course(study / r["folder"], r["impacts"])
+    if tc is None:
+        return "-"
+    key = "within the pulse's window, median [% of the end's]"
+    return "; ".join(f"{v['outcome']} {v[key]:.2g} % (half after "
+                     f"{v['half of it reached after, median [windows]']:.3g} windows)"
+                     for v in tc["summary"])
+
+
 def write_depth_report(study_dir, report_dir) -> Path:
     """``index.html`` of a depth study, with each depth's campaign page in ``report_dir/DEPTH``
     (labkit's reading of that depth where ``study_dir/DEPTH/labkit`` holds it)."""
@@ -282,6 +294,8 @@ def write_depth_report(study_dir, report_dir) -> Path:
             "criteria (labkit, AIC)": _criteria_said(r),
             "slide against the layer's motion (rank correlation; the peak's excess)":
                 _slide_said(r),
+            "the layer's motion within the pulse's window (median share of the shot's)":
+                _time_course_said(study, r),
             "wall time [s]": r["wall_s"], "core time of its tasks [s]": r["task_wall_s"],
         })
     by_dist = []

@@ -17,6 +17,7 @@ from .block import collapse_boundary, collapse_margin, predicts_collapse
 from .criteria import (
     AIC_INDISTINCT,
     CRITERIA,
+    TIME_COURSE,
     CriterionFit,
     PulseFeatures,
     arias_intensity,
@@ -24,6 +25,7 @@ from .criteria import (
     fit_criterion,
     impulse_above,
     newmark_displacement,
+    peak_or_time_course,
     pulse_features,
     shot_slides,
 )
@@ -53,5 +55,5 @@ __all__ = [
     "ONE_SIGMA", "PLATEAU_P_WARN", "SHOT_GRID",
     "CRITERIA", "CriterionFit", "PulseFeatures", "arias_intensity", "compare_criteria",
     "fit_criterion", "impulse_above", "newmark_displacement", "pulse_features",
-    "shot_slides", "AIC_INDISTINCT",
+    "shot_slides", "AIC_INDISTINCT", "peak_or_time_course", "TIME_COURSE",
 ]

@@ -67,7 +67,8 @@ from .k_shots import _quantile, shot_likelihood_k
 
 __all__ = ["CRITERIA", "PulseFeatures", "CriterionFit", "newmark_displacement",
            "impulse_above", "arias_intensity", "pulse_features", "fit_criterion", "shot_slides",
-           "compare_criteria", "LEVEL_FRACTIONS", "AIC_INDISTINCT"]
+           "compare_criteria", "peak_or_time_course", "TIME_COURSE", "LEVEL_FRACTIONS",
+           "AIC_INDISTINCT"]
 
 #: The criteria, in the order they are shown.
 CRITERIA = ("peak", "newmark", "impulse", "arias")
@@ -97,6 +98,9 @@ K_MAX = 1.0
 #: The threshold (D_c, J_c) is searched over nine decades below the largest any shot reaches
 #: at the top of k's range: at the bottom the criterion is the peak's (D_c -> 0).
 THRESHOLD_DECADES_FACTOR = 1e-9
+
+_SQRT_HALF = math.sqrt(0.5)
+_HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
 
 
 # ----------------------------------------------------------------------------- the kernels
@@ -133,39 +137,98 @@ def _newmark_table(a, dt, levels):
 
 
 @njit(cache=True)
-def _invert(table, frac, target):
-    """The level fraction at which the decreasing table (one per row) equals target (one per
-    row): log-log interpolation between tabulated points, linear in the table between the
-    last positive point and the next (0); beyond the first point, the first point scaled by
-    table[0] / target (the measure falls as 1 / level there). target <= 0: 1 (the peak)."""
-    n, m = table.shape
-    out = np.empty(n)
-    for i in range(n):
-        t = target[i]
-        row = table[i]
-        if t <= 0.0:
-            out[i] = frac[m - 1]
-            continue
-        if t >= row[0]:
-            out[i] = frac[0] * row[0] / t if row[0] > 0.0 else 0.0
-            continue
-        lo = 0
-        hi = m - 1
-        while hi - lo > 1:  # row[lo] > t >= row[hi]
-            mid = (lo + hi) // 2
-            if row[mid] > t:
-                lo = mid
-            else:
-                hi = mid
-        a = row[lo]
-        b = row[hi]
-        if b > 0.0:
-            w = math.log(a / t) / math.log(a / b)
-            out[i] = math.exp(math.log(frac[lo]) + w * (math.log(frac[hi]) - math.log(frac[lo])))
+def _invert_one(row, frac, t):
+    """The level fraction at which the decreasing table ``row`` equals t: log-log
+    interpolation between tabulated points, linear in the table between the last positive
+    point and the next (0); beyond the first point, the first point scaled by row[0] / t (the
+    measure falls as 1 / level there). t <= 0: 1 (the peak)."""
+    m = row.shape[0]
+    if t <= 0.0:
+        return frac[m - 1]
+    if t >= row[0]:
+        return frac[0] * row[0] / t if row[0] > 0.0 else 0.0
+    lo = 0
+    hi = m - 1
+    while hi - lo > 1:  # row[lo] > t >= row[hi]
+        mid = (lo + hi) // 2
+        if row[mid] > t:
+            lo = mid
         else:
-            w = (a - t) / a
-            out[i] = frac[lo] + w * (frac[hi] - frac[lo])
+            hi = mid
+    a = row[lo]
+    b = row[hi]
+    if b > 0.0:
+        w = math.log(a / t) / math.log(a / b)
+        return math.exp(math.log(frac[lo]) + w * (math.log(frac[hi]) - math.log(frac[lo])))
+    w = (a - t) / a
+    return frac[lo] + w * (frac[hi] - frac[lo])
+
+
+@njit(cache=True)
+def _invert(table, frac, target):
+    """:func:`_invert_one` for every row of ``table`` with its own target."""
+    out = np.empty(table.shape[0])
+    for i in range(table.shape[0]):
+        out[i] = _invert_one(table[i], frac, target[i])
     return out
+
+
+@njit(cache=True)
+def _log_ndtr(z):
+    """log Phi(z), Phi the standard normal distribution function, to ~1e-15 relative
+    (scipy.special.log_ndtr's value; tested against it from z = -1e4 to 40): log1p of the
+    upper tail above 0, log of erfc down to -20, below that the asymptotic series of
+    Abramowitz & Stegun 26.2.12 (12 terms; the 12th is 3e-22 of the first at z = -20)."""
+    if z > 0.0:
+        return math.log1p(-0.5 * math.erfc(z * _SQRT_HALF))
+    if z > -20.0:
+        return math.log(0.5 * math.erfc(-z * _SQRT_HALF))
+    z2 = z * z
+    term = 1.0
+    ser = 1.0
+    for n in range(1, 13):
+        term *= -(2.0 * n - 1.0) / z2
+        ser += term
+    return -0.5 * z2 - math.log(-z) - _HALF_LOG_2PI + math.log(ser)
+
+
+@njit(cache=True)
+def _criterion_nll(code, k, s, p, theta_m, theta, sign, meas, peak, table, frac, g):
+    """-log L of the shots (without theta_m's Gaussian term) for criterion ``code`` (0 peak
+    or arias: Y* = k meas; 1 newmark: mu k D1(Y*/k) = p, mu = tan theta_m; 2 impulse:
+    k J1(Y*/k) = p), threshold scatter s [m/s2], theta and theta_m [deg] per shot:
+    -sum log Phi(sign (Y* - a_c) / s), a_c = g sin(theta_m - theta) / sin(theta_m)."""
+    total = 0.0
+    for i in range(theta.shape[0]):
+        a_c = g * math.sin(math.radians(theta_m[i] - theta[i])) / math.sin(math.radians(theta_m[i]))
+        if code == 0:
+            y = k * meas[i]
+        else:
+            scale = math.tan(math.radians(theta_m[i])) * k if code == 1 else k
+            y = k * _invert_one(table[i], frac, p / scale) * peak[i]
+        total += _log_ndtr(sign[i] * (y - a_c) / s)
+    return -total
+
+
+@njit(cache=True)
+def _criterion_nll_x(x, lo, hi, has_p, use_err, tm0, tm_err, code, theta_m, theta, sign,
+                     meas, peak, table, frac, g):
+    """fit_criterion's objective: x = log k, log s[, log threshold][, theta_m's offset in
+    standard errors], clipped to [lo, hi]; theta_m = tm0 + offset x tm_err [deg] for every
+    shot where ``use_err`` (kept within (0, 90)), else ``theta_m`` per shot; -log L plus
+    the offset's Gaussian term."""
+    n = x.shape[0]
+    xc = np.empty(n)
+    for j in range(n):
+        xc[j] = min(max(x[j], lo[j]), hi[j])
+    p = math.exp(xc[2]) if has_p else 1.0
+    dz = xc[n - 1] if use_err else 0.0
+    if use_err:
+        tm = np.full(theta.shape[0], min(max(tm0 + dz * tm_err, 1e-6), 90.0 - 1e-6))
+    else:
+        tm = theta_m
+    return (_criterion_nll(code, math.exp(xc[0]), math.exp(xc[1]), p, tm, theta, sign, meas,
+                           peak, table, frac, g) + 0.5 * dz * dz)
 
 
 # ------------------------------------------------------------------------- public measures
@@ -594,10 +657,15 @@ def fit_criterion(name: str, features, theta_deg, collapse, theta_m_deg,
             m, mu = m0, mu0
         return kv, sv, pv, dz, m, mu
 
-    def nll(x):
-        kv, sv, pv, dz, m, mu = unpack(x)
-        d = _demand(name, kv, pv, peak, arias, nm, imp, mu, alpha) - m
-        return -float(special.log_ndtr(sign * d / sv).sum()) + 0.5 * dz * dz
+    code = {"peak": 0, "arias": 0, "newmark": 1, "impulse": 2}[name]
+    table = imp if name == "impulse" else nm
+    tm_shots = np.ascontiguousarray(tm)
+    err = float(theta_m_err_deg) if use_err else 0.0
+
+    def nll(x):  # the likelihood of unpack(x), in one compiled pass over the shots
+        return _criterion_nll_x(np.asarray(x, float), lo_b, hi_b, has_p, use_err, tm0, err,
+                                code, tm_shots, th, sign, meas, peak, table, LEVEL_FRACTIONS,
+                                g)
 
     starts = [x0, [x0[0], x0[1] - 1.0] + x0[2:]]
     if has_p:  # the nested limit (threshold -> 0: the peak criterion) as a start of its own
@@ -676,6 +744,65 @@ def fit_criterion(name: str, features, theta_deg, collapse, theta_m_deg,
     return out
 
 
+#: The criteria that read the pulse's time course (the peak reads one sample of it).
+TIME_COURSE = ("newmark", "impulse", "arias")
+
+
+def peak_or_time_course(fits: dict) -> dict:
+    """The question the paper's block model poses, one level above which criterion: does the
+    pulse's peak decide the outcome, or its time course?
+
+    ``delta_aic`` is the peak's AIC minus the lowest of the time-course criteria'. The time
+    course is preferred when that is above :data:`AIC_INDISTINCT`. The peak is preferred
+    when every time-course criterion is either more than :data:`AIC_INDISTINCT` above it or
+    nests it and does not lower the AIC: newmark and impulse with D_c -> 0 (J_c -> 0) are the
+    peak criterion with one more parameter, so their AIC can never lie more than 2 above the
+    peak's, and where it is not below the peak's their threshold buys nothing (their
+    likelihood gains less than the one parameter it costs). Otherwise the shots cannot tell.
+    Under the peak criterion a nested criterion still lowers the AIC by chance, where twice
+    its log-likelihood gain exceeds 2: with the gain's distribution at the boundary
+    (1/2 chi2_0 + 1/2 chi2_1; Self & Liang 1987, J. Am. Stat. Assoc. 82, 605) in 7.9 % of
+    campaigns for each, the floor of 'cannot tell' on such campaigns.
+
+    Parameters
+    ----------
+    fits : dict
+        name -> :class:`CriterionFit` (or its dict), as :func:`compare_criteria` fits them.
+    """
+    f = {c: (v if isinstance(v, dict) else v.to_dict()) for c, v in fits.items()}
+    ok = {c: v for c, v in f.items() if np.isfinite(v["aic"])}
+    tc = [c for c in TIME_COURSE if c in ok]
+    if "peak" not in ok or not tc:
+        return {"preferred": None, "delta_aic": float("nan"), "best_time_course": None,
+                "verdict": "not compared: the peak or every time-course criterion unfitted"}
+    best = min(tc, key=lambda c: ok[c]["aic"])
+    d = ok["peak"]["aic"] - ok[best]["aic"]
+    tol = AIC_INDISTINCT + 1e-3
+
+    def reduces_to_peak(c):  # nests the peak, and its extra parameter buys no AIC
+        return c in ("newmark", "impulse") and ok[c]["aic"] >= ok["peak"]["aic"] - 1e-6
+
+    if d > tol:
+        pref = "time course"
+        said = (f"the pulse's time course is preferred over its peak: {best}'s AIC is "
+                f"{d:.1f} below the peak's")
+    elif all(ok[c]["aic"] - ok["peak"]["aic"] > tol or reduces_to_peak(c) for c in tc):
+        pref = "peak"
+        nest = [c for c in tc if reduces_to_peak(c)]
+        said = ("the peak is preferred over the pulse's time course: AIC "
+                + ", ".join(f"{c} +{ok[c]['aic'] - ok['peak']['aic']:.1f}" for c in tc)
+                + (f" ({' and '.join(nest)} nest the peak and gain less than their threshold "
+                   "costs)" if nest else ""))
+    else:
+        pref = None
+        said = (f"the shots cannot tell the peak from the pulse's time course: {best}'s AIC "
+                f"is {d:+.1f} below the peak's" if d >= 0 else
+                f"the shots cannot tell the peak from the pulse's time course: {best}'s AIC "
+                f"is {-d:.1f} above the peak's, within {AIC_INDISTINCT:g}")
+    return {"preferred": pref, "delta_aic": float(d), "best_time_course": best,
+            "verdict": said}
+
+
 def compare_criteria(features, theta_deg, collapse, theta_m_deg,
                      g: float = STANDARD_GRAVITY_MPS2, theta_m_err_deg: float | None = None,
                      run_ids=None, level: float = ONE_SIGMA, criteria=CRITERIA) -> dict:
@@ -685,9 +812,10 @@ def compare_criteria(features, theta_deg, collapse, theta_m_deg,
     -------
     dict
         ``{"criteria": {name: CriterionFit.to_dict()}, "preferred": name, "delta_aic": {name:
-        AIC - min AIC}, "distinguishable": bool, "verdict": str, "durations_s": [min, max]}``;
-        ``distinguishable`` is False when the runner-up's AIC lies within
-        :data:`AIC_INDISTINCT` of the best's.
+        AIC - min AIC}, "distinguishable": bool, "verdict": str, "durations_s": [min, max],
+        "peak_or_time_course": {...}}``; ``distinguishable`` is False when the runner-up's AIC
+        lies within :data:`AIC_INDISTINCT` of the best's; ``peak_or_time_course``:
+        :func:`peak_or_time_course`.
     """
     features = list(features)
     fits = {c: fit_criterion(c, features, theta_deg, collapse, theta_m_deg, g,
@@ -697,6 +825,7 @@ def compare_criteria(features, theta_deg, collapse, theta_m_deg,
            "delta_aic": {}, "distinguishable": False, "level": level}
     durs = [f.duration_s for f in features if f.duration_s > 0]
     out["durations_s"] = [min(durs), max(durs)] if durs else [float("nan")] * 2
+    out["peak_or_time_course"] = peak_or_time_course(fits)
     if not ok:
         out["verdict"] = "no criterion could be fitted"
         return out
