@@ -3,17 +3,34 @@ generating criterion is known (issue 24).
 
 Campaigns from the independent generator of the tests
 (tests/independent_campaigns.py: ``criterion_campaign``: 60 plateau shots, half-sine pulses of
-durations log-uniform in 0.25-1 ms (4x), true k = 0.034, threshold scatter s, theta_m
-measured 15 times; the newmark outcome from the closed-form half-sine slide, D_c = 10 nm).
-Each shot's record is the pulse sampled at 50 kS/s with 6 mm/s2 white noise, tabulated by
+durations log-uniform in a range, true k = 0.034, threshold scatter s, theta_m measured 15
+times; the newmark outcome from the closed-form half-sine slide, D_c = 10 nm). Each shot's
+record is the pulse sampled at 50 kS/s with 6 mm/s2 white noise, tabulated by
 labkit.model.pulse_features, and every criterion is fitted (labkit.model.compare_criteria).
-A third family has one duration (1 ms) for every shot, generated under newmark.
 
-    python benchmarks/criteria_coverage.py [--campaigns 40] [--scatter 0.02] [--shots 60]
+Each family is a generating criterion, a range of durations and a design: the inclinations
+the lab shoots at, in degrees below theta_m (tests/independent_campaigns.py's
+CRITERION_DESIGNS, which the tests use too). A lab shoots where the outcome changes; under the
+sliding block at D_c = 10 nm the boundary lies nearer theta_m than under the peak (a slide of
+10 nm needs k alpha_peak 1.2-3.2 times a_c for pulses of 1-0.25 ms and 7-13 times for 0.1 ms,
+at alpha_peak 5-11 m/s2), so the design
+that straddles it is 0.05-2 deg below theta_m, the peak's 0.2-4 deg. The families:
+
+- ``peak``: the peak criterion, 0.1-1 ms (the lab's range, 10x), 0.2-4 deg;
+- ``newmark``: the sliding block, 0.1-1 ms, 0.05-2 deg;
+- ``newmark-4x``: the sliding block, 0.25-1 ms (the issue's smallest spread, 4x), 0.05-2 deg;
+- ``newmark-0.2deg``: 0.25-1 ms at the peak's design (0.2-4 deg), where most shots lie far
+  from the slide's boundary (the design measured before 2026-12-18);
+- ``newmark-1ms``: one duration (1 ms) for every shot, 0.05-2 deg: nothing tells the
+  criteria apart.
+
+    python benchmarks/criteria_coverage.py [--campaigns 40] [--workers 2] [--families ...]
 
 Prints, per family: how often each criterion is preferred, how often the output says the
 criteria cannot be told apart, and how often each criterion's 68 % interval holds the true k;
-writes reports/benchmarks/criteria_coverage.json (with the CPU model).
+writes reports/benchmarks/criteria_coverage.json (with the CPU model and the wall time).
+Campaign i of family j is drawn from its own seed [seed, j, i], so the rows do not depend on
+the number of workers.
 """
 
 from __future__ import annotations
@@ -32,7 +49,7 @@ sys.path.insert(0, str(ROOT))
 
 from labkit.atomic import atomic_write_text  # noqa: E402
 from labkit.model import CRITERIA, compare_criteria, pulse_features  # noqa: E402
-from tests.independent_campaigns import criterion_campaign  # noqa: E402
+from tests.independent_campaigns import CRITERION_DESIGNS, criterion_campaign  # noqa: E402
 
 P68 = math.erf(1 / math.sqrt(2))
 FS = 5e4
@@ -49,34 +66,54 @@ def records(alpha, tau, rng, length_s=5e-3):
     return out
 
 
-def one_family(name, gen, durations, n, seed, k, s, d_c, n_shots=60):
-    rng = np.random.default_rng(seed)
-    pref = {c: 0 for c in CRITERIA}
-    indistinct = 0
-    cover = {c: [] for c in CRITERIA}
-    bounded = {c: 0 for c in CRITERIA}
-    for _ in range(n):
-        alpha, tau, th, y, tm, sem = criterion_campaign(rng, gen, k=k, s=s, d_c=d_c,
-                                                        durations=durations, n_shots=n_shots)
-        cmp = compare_criteria(records(alpha, tau, rng), th, y, tm, theta_m_err_deg=sem)
-        pref[cmp["preferred"]] += 1
-        indistinct += not cmp["distinguishable"]
-        for c, f in cmp["criteria"].items():
-            cover[c].append(f["k_low"] <= k <= f["k_high"])
-            bounded[c] += not math.isfinite(f["k_high"]) or bool(f.get("k_high_assumed"))
-    row = {"family": name, "generator": gen, "durations_s": list(durations), "n": n,
-           "shots_per_campaign": n_shots,
-           "preferred": {c: v / n for c, v in pref.items()},
-           "indistinguishable": indistinct / n,
-           "coverage": {c: float(np.mean(v)) for c, v in cover.items()},
-           "k_bounded_below_only": {c: v / n for c, v in bounded.items()},
+FAMILIES = CRITERION_DESIGNS
+
+
+def one_campaign(args):
+    """Draw campaign ``i`` of family ``j`` from its own seed and compare the criteria."""
+    seed, j, i, gen, durations, below, k, s, d_c, n_shots = args
+    rng = np.random.default_rng([seed, j, i])
+    alpha, tau, th, y, tm, sem = criterion_campaign(rng, gen, k=k, s=s, d_c=d_c,
+                                                    durations=durations, n_shots=n_shots,
+                                                    below_deg=below)
+    cmp = compare_criteria(records(alpha, tau, rng), th, y, tm, theta_m_err_deg=sem)
+    return {"preferred": cmp["preferred"], "distinguishable": cmp["distinguishable"],
+            "peak_or_time_course": cmp["peak_or_time_course"]["preferred"] or "cannot tell",
+            "collapses": int(np.sum(y)),
+            "delta_aic": cmp["delta_aic"],
+            "covered": {c: bool(f["k_low"] <= k <= f["k_high"])
+                        for c, f in cmp["criteria"].items()},
+            "bounded": {c: bool(not math.isfinite(f["k_high"]) or f.get("k_high_assumed"))
+                        for c, f in cmp["criteria"].items()}}
+
+
+def summarise(name, gen, durations, below, results, n_shots):
+    n = len(results)
+    row = {"family": name, "generator": gen, "durations_s": list(durations),
+           "below_theta_m_deg": list(below), "n": n, "shots_per_campaign": n_shots,
+           "collapses_per_campaign": [min(r["collapses"] for r in results),
+                                      float(np.median([r["collapses"] for r in results])),
+                                      max(r["collapses"] for r in results)],
+           "preferred": {c: sum(r["preferred"] == c for r in results) / n for c in CRITERIA},
+           "indistinguishable": sum(not r["distinguishable"] for r in results) / n,
+           "peak_or_time_course": {v: sum(r["peak_or_time_course"] == v for r in results) / n
+                                   for v in ("peak", "time course", "cannot tell")},
+           "coverage": {c: float(np.mean([r["covered"][c] for r in results]))
+                        for c in CRITERIA},
+           "k_bounded_below_only": {c: sum(r["bounded"][c] for r in results) / n
+                                    for c in CRITERIA},
            "binomial_sd": math.sqrt(P68 * (1 - P68) / n)}
-    print(f"{name:22s} n = {n}: preferred " + ", ".join(
-        f"{c} {v:.2f}" for c, v in row["preferred"].items())
-        + f"; cannot tell apart {row['indistinguishable']:.2f}; k covered ({gen}'s interval) "
-        f"{row['coverage'][gen]:.2f} (nominal {P68:.2f} +/- {row['binomial_sd']:.2f}); "
-        "others " + ", ".join(f"{c} {v:.2f}" for c, v in row["coverage"].items() if c != gen),
-        flush=True)
+    p = row["preferred"][gen]
+    row["preferred_binomial_sd"] = math.sqrt(max(p * (1 - p), 1e-12) / n)
+    print(f"{name:15s} ({gen}, {durations[0] * 1e3:g}-{durations[1] * 1e3:g} ms, "
+          f"{below[0]:g}-{below[1]:g} deg below; n = {n}): preferred " + ", ".join(
+              f"{c} {v:.2f}" for c, v in row["preferred"].items())
+          + f"; cannot tell apart {row['indistinguishable']:.2f}; peak or time course: "
+          + ", ".join(f"{v} {x:.2f}" for v, x in row["peak_or_time_course"].items())
+          + f"; k covered ({gen}'s interval) "
+          f"{row['coverage'][gen]:.2f} (nominal {P68:.2f} +/- {row['binomial_sd']:.2f}); "
+          "others " + ", ".join(f"{c} {v:.2f}" for c, v in row["coverage"].items() if c != gen),
+          flush=True)
     return row
 
 
@@ -88,29 +125,35 @@ def main(argv=None):
     ap.add_argument("--critical-displacement", type=float, default=1e-8)
     ap.add_argument("--seed", type=int, default=24)
     ap.add_argument("--shots", type=int, default=60, help="shots per campaign")
-    ap.add_argument("--families", default="peak,newmark,newmark-1ms",
-                    help="which families, of peak,newmark,newmark-1ms")
+    ap.add_argument("--families", default=",".join(FAMILIES),
+                    help=f"which families, of {','.join(FAMILIES)}")
+    ap.add_argument("--workers", type=int, default=2, help="worker processes")
     ap.add_argument("--name", default="criteria_coverage", help="output file's stem")
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "benchmarks")
     a = ap.parse_args(argv)
+    from concurrent.futures import ProcessPoolExecutor
+
     from benchmarks.startup import cpu_model
 
-    out = {"k_true": a.k, "scatter_mps2": a.scatter, "critical_displacement_m":
-           a.critical_displacement, "cpu": cpu_model(), "nominal": P68, "rows": []}
-    t0 = time.perf_counter()
-    fams = [("peak, 0.25-1 ms", "peak", (0.25e-3, 1e-3)),
-            ("newmark, 0.25-1 ms", "newmark", (0.25e-3, 1e-3)),
-            ("newmark, 1 ms only", "newmark", (1e-3, 1e-3))]
-    keys = ["peak", "newmark", "newmark-1ms"]
     want = a.families.split(",")
-    for i, (name, gen, dur) in enumerate(fams):
-        if keys[i] not in want:
-            continue
-        out["rows"].append(one_family(name, gen, dur, a.campaigns, [a.seed, i], a.k,
-                                      a.scatter, a.critical_displacement, a.shots))
+    unknown = [f for f in want if f not in FAMILIES]
+    if unknown:
+        ap.error(f"--families: unknown {unknown}; expected some of {list(FAMILIES)}")
+    out = {"k_true": a.k, "scatter_mps2": a.scatter, "critical_displacement_m":
+           a.critical_displacement, "cpu": cpu_model(), "workers": a.workers,
+           "nominal": P68, "shots_per_campaign": a.shots, "rows": []}
+    t0 = time.perf_counter()
+    names = list(FAMILIES)
+    with ProcessPoolExecutor(a.workers) as pool:
+        for name in want:
+            gen, dur, below = FAMILIES[name]
+            j = names.index(name)
+            jobs = [(a.seed, j, i, gen, dur, below, a.k, a.scatter, a.critical_displacement,
+                     a.shots) for i in range(a.campaigns)]
+            results = list(pool.map(one_campaign, jobs))
+            out["rows"].append(summarise(name, gen, dur, below, results, a.shots))
     out["wall_s"] = time.perf_counter() - t0
     a.out.mkdir(parents=True, exist_ok=True)
-    out["shots_per_campaign"] = a.shots
     path = a.out / f"{a.name}.json"
     atomic_write_text(path, json.dumps(out, indent=2) + "\n")
     print(f"written: {path} in {out['wall_s']:.0f} s")
