@@ -445,3 +445,23 @@ def test_peak_or_time_course_on_campaigns_of_known_criterion(family, expect, at_
         assert got.count(False) >= at_least, got
     else:
         assert got.count(expect) >= at_least, got
+
+
+def test_dem_alpha_is_read_within_labkits_window(tmp_path):
+    """Without a labkit report, dem's page reads the DEM's own alpha_peak within the search
+    window labkit would read (campaign_report.dem_alpha_in_window), not over the whole record
+    where a collapse's later motion is larger (the stored alpha_peak_dem_mps2's reading)."""
+    from dem.wetlayer.campaign_report import dem_alpha_in_window
+    from dem.wetlayer.layer import lab_time_scale
+
+    dp, win_lab = 3e-3, 4e-3
+    w = win_lab / lab_time_scale(dp)
+    t = np.linspace(-0.01, 0.25, 26001)
+    base = 9.0
+    a = (base + 2.0 * np.exp(-0.5 * ((t - 0.3 * w) / (0.05 * w)) ** 2)  # the impact's pulse
+         - 1.5 * np.exp(-0.5 * ((t - 0.5 * w) / (0.05 * w)) ** 2)  # its rebound, other side
+         + 30.0 * np.exp(-0.5 * ((t - 0.2) / 0.005) ** 2))  # the layer's own motion, later
+    np.savez(tmp_path / "S.npz", t_s=t, accel_mps2=a)
+    s = {"dem_path": str(tmp_path / "S.npz"), "projectile_d_m": dp, "baseline_dem_mps2": base}
+    assert dem_alpha_in_window(tmp_path, s, win_lab) == pytest.approx(2.0, rel=1e-3)
+    assert np.max(np.abs(a[t > 0] - base)) == pytest.approx(30.0, rel=1e-3)  # the old reading

@@ -509,6 +509,33 @@ def _shot_npz(campaign: Path, s: dict) -> Path:
     return p if p.exists() else Path(campaign) / "dem" / "shots" / p.name
 
 
+def _search_window_lab_s(campaign) -> float | None:
+    """labkit's search window of the campaign [s, lab clock] (campaign.toml's [reduction])."""
+    import tomllib
+
+    toml = Path(campaign) / "campaign.toml"
+    if not toml.exists():
+        return None
+    win = tomllib.loads(toml.read_text()).get("reduction", {}).get("search_window_s")
+    return float(win) if win else None
+
+
+def dem_alpha_in_window(campaign, s: dict, window_lab_s: float) -> float:
+    """The DEM's own alpha_peak of a shot [m/s2]: the base record's largest excursion above
+    its baseline (the impact's side: the projectile loads the base) from the impact to the
+    end of labkit's search window, converted to the DEM's clock. The shot's stored
+    ``alpha_peak_dem_mps2`` spans the whole record and either sign, where a slow shot's or a
+    collapse's largest excursion is the layer's own motion tens of ms later (measured on the
+    wet campaign: a collapse's 68.1 m/s2 at 248 ms against 8.1 within the window)."""
+    from .layer import lab_time_scale
+
+    win = window_lab_s / lab_time_scale(s["projectile_d_m"])
+    with np.load(_shot_npz(campaign, s)) as z:
+        t, a = z["t_s"], z["accel_mps2"]
+    w = (t > 0) & (t <= win)
+    return float(np.max(a[w] - s["baseline_dem_mps2"])) if w.any() else float("nan")
+
+
 def motion_time_course(campaign, impacts, labkit_report=None) -> dict | None:
     """When the layer moves after a shot, against when the sliding block can (issue 24).
 
@@ -524,16 +551,11 @@ def motion_time_course(campaign, impacts, labkit_report=None) -> dict | None:
     :func:`slide_against_motion`) with the displacement within the window, beside that with the
     displacement at the end. None when the campaign has no search window or no moving shot.
     """
-    import tomllib
-
     from scipy.stats import spearmanr
 
     from .layer import lab_time_scale
 
-    toml = Path(campaign) / "campaign.toml"
-    if not toml.exists():
-        return None
-    win_lab = tomllib.loads(toml.read_text()).get("reduction", {}).get("search_window_s")
+    win_lab = _search_window_lab_s(campaign)
     if not win_lab:
         return None
     rows = []
@@ -748,10 +770,20 @@ def write_campaign_report(campaign_dir, report_dir, labkit_report=None) -> Path:
     for s in impacts:
         s["alpha_lab_mps2"] = lab.get(s["run_id"], {}).get("alpha_peak_mps2")
         s["lab_flags"] = lab.get(s["run_id"], {}).get("flags", "")
-    akey = "alpha_lab_mps2" if lab else "alpha_peak_dem_mps2"
+    win_lab = _search_window_lab_s(campaign)
+    if not lab and win_lab:  # the DEM's own peak, within the window labkit would read
+        for s in impacts:
+            s["alpha_window_dem_mps2"] = dem_alpha_in_window(campaign, s, win_lab)
+    akey = ("alpha_lab_mps2" if lab else "alpha_window_dem_mps2" if win_lab
+            else "alpha_peak_dem_mps2")
     alpha_said = ("as labkit read it from the sensor's record (its shots.csv)" if lab else
                   "the DEM's own largest excursion of the base record above its baseline "
-                  "(no labkit report given: not what a lab reads)")
+                  f"within labkit's search window ({win_lab * 1e3:.3g} ms from the impact on "
+                  "the lab's clock; no labkit report given: the base's record without the "
+                  "sensor, not what a lab reads)" if win_lab else
+                  "the DEM's own largest excursion of the base record above its baseline over "
+                  "the whole record (no labkit report given and no search window declared: "
+                  "it may be the layer's own later motion, not the impact)")
     unread = [s["run_id"] for s in impacts if lab and s["alpha_lab_mps2"] is None]
     # shots whose layer failed on its own: a control at the same angle of the same layer
     # (the projectile at rest) collapsed too
