@@ -620,8 +620,9 @@ def _fig_motion(tc, out: Path) -> Path | None:
         return None
     fig, ax = plt.subplots(figsize=(6, 4.0))
     for v in tc["rows"]:
-        c = "C3" if v["outcome"] == "collapse" else "C0"
-        ax.plot(np.maximum(v["t"][1:], 1e-2), v["x"][1:], color=c, lw=0.6, alpha=0.5)
+        col = v["outcome"] == "collapse"  # drawn over the craters
+        ax.plot(np.maximum(v["t"][1:], 1e-2), v["x"][1:], color="C3" if col else "C0",
+                lw=0.6, alpha=0.5, zorder=3 if col else 2)
     ax.axvspan(1e-2, 1.0, color="0.9", zorder=0)
     ax.plot([], [], color="C3", label="collapse")
     ax.plot([], [], color="C0", label="crater")
