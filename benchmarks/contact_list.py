@@ -20,10 +20,14 @@ one call of each a round, side by side:
 
 Checked first: frictionless + tangential forces and torques equal the fused pass's to 1e-12
 of the largest, the springs to 1e-12 of theirs (the design computes the same thing).
-The list's upkeep (building it at each rebuild and carrying springs across by particle id) is
-not timed: a lower bound on the design's cost.
+The list's upkeep, timed since 2026-12-18 (section 4): at each rebuild the engine already
+carries the springs across by particle id onto the new half list (Simulation.rebuild); the
+design adds the compaction (the entries with a spring gathered into the contact list with
+their damping and R*), and between rebuilds the contacts that form are found by the touch
+scan timed beside the pass. Both are charged per step at the rebuild interval measured on the
+same bed (the engine's own rebuild count over --steps steps of the impact).
 
-    python benchmarks/contact_list.py [--repeats 15]
+    python benchmarks/contact_list.py [--repeats 15] [--steps 1000]
 
 Writes reports/benchmarks/contact_list.json (with the CPU model).
 """
@@ -237,6 +241,8 @@ def _touch_scan(x, r, hstart, hnbr, valid):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=15)
+    ap.add_argument("--steps", type=int, default=1000,
+                    help="steps of the impact over which the rebuild interval is counted")
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "benchmarks")
     a = ap.parse_args(argv)
     _, sim, rows, consts = friction_state()
@@ -379,6 +385,41 @@ def main(argv=None):
         "contacts": n_sel, "ns_per_contact": 1e9 * best / reps / n_sel}
     print(f"blocked contact-list pass, the same layer in cache: "
           f"{1e9 * best / reps / n_sel:.1f} ns per contact")
+    # 4. the upkeep: the compaction the design adds at each rebuild, the engine's rebuild
+    # itself (which carries the springs by id, as the design would), and the interval
+    def compact():
+        q = np.flatnonzero(sim.hvalid & 1)
+        return rows[q], sim.hnbr[q], sim.hist_h[q], sim.damp[q], sim.reff[q]
+
+    ts_c = []
+    for _ in range(a.repeats):
+        t = time.perf_counter()
+        compact()
+        ts_c.append(time.perf_counter() - t)
+    ts_r = []
+    for _ in range(max(3, a.repeats // 3)):
+        t = time.perf_counter()
+        sim.rebuild()
+        ts_r.append(time.perf_counter() - t)
+    n0 = sim.n_rebuilds
+    t = time.perf_counter()
+    sim.run(a.steps)
+    wall = time.perf_counter() - t
+    n_reb = sim.n_rebuilds - n0
+    interval = a.steps / max(n_reb, 1)  # with no rebuild: at least the steps run
+    comp = float(np.median(ts_c))
+    pass_ms = res["fused friction pass"]["median_ms"]
+    res["upkeep"] = {"compaction_ms": 1e3 * comp, "engine_rebuild_ms": 1e3 * float(np.median(ts_r)),
+                     "steps": a.steps, "rebuilds": n_reb, "steps_per_rebuild": interval,
+                     "step_ms": 1e3 * wall / a.steps,
+                     "compaction_per_step_ms": 1e3 * comp / interval,
+                     "design_b_over_fused_with_upkeep": float(np.median(ratio_b))
+                     + 1e3 * comp / interval / pass_ms}
+    print(f"upkeep: compaction {1e3 * comp:.3f} ms a rebuild (the engine's rebuild itself "
+          f"{1e3 * np.median(ts_r):.2f} ms); {n_reb} rebuilds in {a.steps} steps "
+          f"({'' if n_reb else 'at least '}{interval:.0f} steps each; a step {1e3 * wall / a.steps:.2f} ms): "
+          f"{1e3 * comp / interval:.4f} ms a step; design B with it over fused: "
+          f"{res['upkeep']['design_b_over_fused_with_upkeep']:.3f} (medians)")
     a.out.mkdir(parents=True, exist_ok=True)
     (a.out / "contact_list.json").write_text(json.dumps(res, indent=1))
     return res
