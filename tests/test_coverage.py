@@ -132,3 +132,31 @@ def test_shot_coverage_would_fail_without_the_theta_m_nuisance():
         hits.append(fit.k_low <= SHOT_CFG.k <= fit.k_high)
     print(f"k from shots, theta_m taken as exact: coverage {np.mean(hits):.3f}")
     assert np.mean(hits) < P68 - 3 * math.sqrt(P68 * (1 - P68) / len(hits))
+
+
+@pytest.mark.slow
+def test_newmark_interval_covers_true_k_on_independent_campaigns():
+    """Issue 24: the sliding-block criterion's 68 % interval (the likelihood-ratio set of its
+    profile likelihood) holds the true k at its level on campaigns of the independent
+    generator whose outcomes follow the closed-form half-sine slide (D_c = 10 nm, k = 0.034;
+    the sliding block's design of tests/independent_campaigns.CRITERION_DESIGNS: 60 shots,
+    0.1-1 ms, 0.05-2 deg below theta_m), each shot's record sampled at 50 kS/s with 6 mm/s2
+    noise. benchmarks/criteria_coverage.py measures it over 40 campaigns (0.62) and 20 of 240
+    shots (0.60); here 30 seeded campaigns, within 3 binomial sd of 0.68 (+/- 0.26)."""
+    from labkit.model import fit_criterion, pulse_features
+    from tests.independent_campaigns import CRITERION_DESIGNS, criterion_campaign
+
+    gen, durations, below = CRITERION_DESIGNS["newmark"]
+    fs = 5e4
+    t = np.arange(int(5e-3 * fs)) / fs
+    hits = []
+    for seed in range(30):
+        rng = np.random.default_rng([seed, 24])
+        alpha, tau, th, y, tm, sem = criterion_campaign(rng, gen, durations=durations,
+                                                        below_deg=below)
+        feats = [pulse_features(np.where(t < T, a * np.sin(np.pi * t / T), 0.0)
+                                + rng.normal(0, 6e-3, t.size), fs)
+                 for a, T in zip(alpha, tau, strict=True)]
+        fit = fit_criterion("newmark", feats, th, y, tm, theta_m_err_deg=sem)
+        hits.append(fit.k_low <= 0.034 <= fit.k_high)
+    assert_coverage(hits, "newmark's k (profile likelihood), independent sliding-block campaigns")
