@@ -6,7 +6,8 @@ The paper's block model is pseudo-static: a shot collapses the layer when k alph
 exceeds the critical acceleration a_c. Newmark's sliding block (1965) lets the layer slide
 while k a(t) > a_c and stop after: a longer pulse of the same peak slides farther. Here a
 campaign is drawn whose outcomes follow the sliding block, pulses 0.25-1 ms long, and the
-four criteria are fitted to it with one likelihood.
+four criteria are fitted to it with one likelihood; then the question one level up, whether
+the peak or the pulse's time course decides.
 """
 
 import math
@@ -41,6 +42,8 @@ for name, f in cmp["criteria"].items():
     print(f"{name:8s} k = {f['k']:.4g} ({f['k_low']:.3g} - {f['k_high']:.3g})  "
           f"AIC {f['aic']:.2f}  misclassified {len(f['misclassified'])} of {f['n']}")
 print(cmp["verdict"])
+# one level up, the paper's question: the peak, or the pulse's time course at all?
+print("peak or time course:", cmp["peak_or_time_course"]["verdict"])
 
 # %%
 # The peak criterion's view: the outcomes against alpha_peak and the distance below theta_m,
