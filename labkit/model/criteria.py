@@ -795,11 +795,11 @@ def peak_or_time_course(fits: dict) -> dict:
                    "costs)" if nest else ""))
     else:
         pref = None
-        where = (f"is {d:.1f} below the peak's" if d > 0.05 else
+        where = (f"is {d:.1f} below the peak's, within {AIC_INDISTINCT:g}" if d > 0.05 else
                  "equals the peak's (within 0.05)" if d >= -0.05 else
-                 f"is {-d:.1f} above the peak's")
+                 f"is {-d:.1f} above the peak's, within {AIC_INDISTINCT:g}")
         said = (f"the shots cannot tell the peak from the pulse's time course: {best}'s AIC "
-                f"{where}, within {AIC_INDISTINCT:g}")
+                f"{where}")
     return {"preferred": pref, "delta_aic": float(d), "best_time_course": best,
             "verdict": said}
 
