@@ -360,7 +360,8 @@ def test_motion_time_course_of_known_motions(tmp_path):
     t = np.linspace(T / 250, T, 250)
     motions = {"A": ("collapse", 1e-2 * (t / T) ** 2),
                "B": ("crater", 1e-4 * np.clip(t / w, 0, 1)),
-               "C": ("crater", 3e-4 * np.clip(t / w, 0, 1))}
+               "C": ("crater", 3e-4 * np.clip(t / w, 0, 1)),
+               "D": ("crater", -1e-5 * np.clip(t / w, 0, 1))}  # ends upslope: said, not read
     impacts = []
     for rid, (outcome, x) in motions.items():
         p = camp / "dem" / "shots" / f"{rid}.npz"
@@ -370,6 +371,7 @@ def test_motion_time_course_of_known_motions(tmp_path):
                         "mean_downslope_d": x[-1] / 1e-3, "spec": {"grain_d_m": 1e-3}})
     tc = motion_time_course(camp, impacts)
     rows = {r["run_id"]: r for r in tc["rows"]}
+    assert set(rows) == {"A", "B", "C"} and tc["not_downslope"] == ["D"]
     assert tc["window_dem_s"] == pytest.approx(w)
     assert rows["A"]["t50_windows"] == pytest.approx(50 / math.sqrt(2), rel=1e-3)
     assert rows["A"]["last_tenth"] == pytest.approx(0.19, rel=1e-3)
@@ -385,6 +387,10 @@ def test_motion_time_course_of_known_motions(tmp_path):
                   "alpha_peak_mps2": [3.0, 1.0, 2.0], "duration_s": 5e-4,
                   "slide_m_k0.5": [3e-9, 1e-9, 2e-9]}).to_csv(tmp_path / "criteria_shots.csv",
                                                               index=False)
+    from dem.wetlayer.campaign_report import _time_course_html
+
+    assert "Not in the table: 1 shot whose layer ended no farther downslope" in \
+        _time_course_html(tc)
     tc = motion_time_course(camp, impacts, tmp_path)
     assert tc["k"] == 0.5 and tc["n_ranked"] == 3
     assert tc["rho_end"] == pytest.approx(1.0)  # A > C > B at the end too

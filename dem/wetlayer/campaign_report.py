@@ -267,8 +267,7 @@ def _fig_records(campaign: Path, shots, out: Path) -> Path | None:
         return None
     fig, ax = plt.subplots(figsize=(6, 3.5))
     for s in picks.values():
-        with np.load(Path(s["dem_path"]) if Path(s["dem_path"]).exists()
-                     else campaign / "dem" / "shots" / Path(s["dem_path"]).name) as z:
+        with np.load(_shot_npz(campaign, s)) as z:
             ax.plot(1e3 * z["t_s"], z["accel_mps2"] - s.get("baseline_dem_mps2", 0.0), lw=0.8,
                     label=f"{s['run_id']}: {s['outcome']}, V = {s['speed_mps']:.2f} m/s, "
                           f"theta = {s['theta_deg']:g} deg")
@@ -558,16 +557,18 @@ def motion_time_course(campaign, impacts, labkit_report=None) -> dict | None:
     win_lab = _search_window_lab_s(campaign)
     if not win_lab:
         return None
-    rows = []
+    rows, unrecorded, still = [], [], []
     for s in impacts:
         with np.load(_shot_npz(campaign, s)) as z:
             if "motion_t_s" not in z.files:
+                unrecorded.append(s["run_id"])
                 continue
             t = np.concatenate([[0.0], z["motion_t_s"]])
             x = np.concatenate([[0.0], z["motion_downslope_m"]])
         win = float(win_lab) / lab_time_scale(s["projectile_d_m"])
         fin = float(x[-1])
-        if not fin > 0:
+        if not fin > 0:  # no downslope displacement at the end: no share of it to read
+            still.append(s["run_id"])
             continue
         i = int(np.argmax(x >= 0.5 * fin))
         t50 = float(np.interp(0.5 * fin, x[i - 1:i + 1], t[i - 1:i + 1])) if i > 0 else 0.0
@@ -595,6 +596,7 @@ def motion_time_course(campaign, impacts, labkit_report=None) -> dict | None:
                             "gained over the shot's last tenth, median [%]":
                                 100 * float(np.median([v["last_tenth"] for v in r]))})
     out = {"rows": rows, "summary": summary, "window_lab_s": float(win_lab),
+           "no_motion_record": unrecorded, "not_downslope": still,
            "window_dem_s": float(np.median([v["window_s"] for v in rows])),
            "sample_windows": float(np.median([v["sample_windows"] for v in rows])),
            "end_windows": float(np.median([v["end_windows"] for v in rows]))}
@@ -715,6 +717,17 @@ def _time_course_html(tc) -> str:
             "gained over the shot's last tenth (about 19 % for a layer still accelerating "
             "uniformly, whose half-time the shot's length sets; 0 for one at rest):</p>"
             + _table(tc["summary"]))
+    def shots(n):
+        return f"{n} shot{'' if n == 1 else 's'}"
+
+    left = [f"{shots(len(tc['not_downslope']))} whose layer ended no farther downslope than it "
+            f"started ({', '.join(tc['not_downslope'][:5])}"
+            f"{', ...' if len(tc['not_downslope']) > 5 else ''})" if tc["not_downslope"] else "",
+            f"{shots(len(tc['no_motion_record']))} without a motion record" if
+            tc["no_motion_record"] else ""]
+    left = [v for v in left if v]
+    if left:
+        text += f"<p>Not in the table: {'; '.join(left)}.</p>"
     if "rho_window" in tc:
         text += (f"<p>Over {tc['n_ranked']} shots, labkit's Newmark slide at k = {tc['k']:.3g} "
                  f"ranks the layer's displacement within the window {tc['rho_window']:.2f} "
