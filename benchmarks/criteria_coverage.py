@@ -66,9 +66,6 @@ def records(alpha, tau, rng, length_s=5e-3):
     return out
 
 
-FAMILIES = CRITERION_DESIGNS
-
-
 def one_campaign(args):
     """Draw campaign ``i`` of family ``j`` from its own seed and compare the criteria."""
     seed, j, i, gen, durations, below, k, s, d_c, n_shots = args
@@ -125,8 +122,8 @@ def main(argv=None):
     ap.add_argument("--critical-displacement", type=float, default=1e-8)
     ap.add_argument("--seed", type=int, default=24)
     ap.add_argument("--shots", type=int, default=60, help="shots per campaign")
-    ap.add_argument("--families", default=",".join(FAMILIES),
-                    help=f"which families, of {','.join(FAMILIES)}")
+    ap.add_argument("--families", default=",".join(CRITERION_DESIGNS),
+                    help=f"which families, of {','.join(CRITERION_DESIGNS)}")
     ap.add_argument("--workers", type=int, default=2, help="worker processes")
     ap.add_argument("--name", default="criteria_coverage", help="output file's stem")
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "benchmarks")
@@ -136,17 +133,17 @@ def main(argv=None):
     from benchmarks.startup import cpu_model
 
     want = a.families.split(",")
-    unknown = [f for f in want if f not in FAMILIES]
+    unknown = [f for f in want if f not in CRITERION_DESIGNS]
     if unknown:
-        ap.error(f"--families: unknown {unknown}; expected some of {list(FAMILIES)}")
+        ap.error(f"--families: unknown {unknown}; expected some of {list(CRITERION_DESIGNS)}")
     out = {"k_true": a.k, "scatter_mps2": a.scatter, "critical_displacement_m":
            a.critical_displacement, "cpu": cpu_model(), "workers": a.workers,
            "nominal": P68, "shots_per_campaign": a.shots, "rows": []}
     t0 = time.perf_counter()
-    names = list(FAMILIES)
+    names = list(CRITERION_DESIGNS)
     with ProcessPoolExecutor(a.workers) as pool:
         for name in want:
-            gen, dur, below = FAMILIES[name]
+            gen, dur, below = CRITERION_DESIGNS[name]
             j = names.index(name)
             jobs = [(a.seed, j, i, gen, dur, below, a.k, a.scatter, a.critical_displacement,
                      a.shots) for i in range(a.campaigns)]

@@ -348,7 +348,7 @@ def test_motion_time_course_of_known_motions(tmp_path):
     lab_time_scale; labkit's slides ranked as the displacement within the window give 1."""
     import pandas as pd
 
-    from dem.wetlayer.campaign_report import motion_time_course
+    from dem.wetlayer.campaign_report import motion_time_course, slide_against_motion
     from dem.wetlayer.layer import lab_time_scale
 
     camp = tmp_path / "c"
@@ -391,7 +391,7 @@ def test_motion_time_course_of_known_motions(tmp_path):
 
     assert "Not in the table: 1 shot whose layer ended no farther downslope" in \
         _time_course_html(tc)
-    tc = motion_time_course(camp, impacts, tmp_path)
+    tc = motion_time_course(camp, impacts, slide_against_motion(impacts, tmp_path))
     assert tc["k"] == 0.5 and tc["n_ranked"] == 3
     assert tc["rho_end"] == pytest.approx(1.0)  # A > C > B at the end too
     assert motion_time_course(tmp_path / "nowhere", impacts) is None

@@ -494,7 +494,8 @@ def slide_against_motion(impacts, labkit_report) -> dict | None:
     pairs = None
     if best is not None:
         col = f"slide_m_k{best['k']:.4g}"
-        pairs = {"dem_m": moved, "slide_m": tab[col].to_numpy(float),
+        pairs = {"run_id": tab["run_id"].tolist(), "dem_m": moved,
+                 "slide_m": tab[col].to_numpy(float),
                  "collapse": (tab["outcome"] == "collapse").to_numpy(),
                  "duration_s": tab["duration_s"].to_numpy(float)}
     peak_rho = float(spearmanr(tab["alpha_peak_mps2"], moved).statistic)
@@ -535,7 +536,7 @@ def dem_alpha_in_window(campaign, s: dict, window_lab_s: float) -> float:
     return float(np.max(a[w] - s["baseline_dem_mps2"])) if w.any() else float("nan")
 
 
-def motion_time_course(campaign, impacts, labkit_report=None) -> dict | None:
+def motion_time_course(campaign, impacts, sm=None) -> dict | None:
     """When the layer moves after a shot, against when the sliding block can (issue 24).
 
     A block driven by the pulse (labkit's Newmark slide) moves only while the pulse lasts and
@@ -545,9 +546,9 @@ def motion_time_course(campaign, impacts, labkit_report=None) -> dict | None:
     downslope displacement against time (``motion_t_s``, ``motion_downslope_m``, sampled about
     every 1 ms of the DEM's clock) is read at the end of that window, converted to the DEM's
     clock (:func:`~dem.wetlayer.layer.lab_time_scale`), as a fraction of its displacement at
-    the end of the shot, and the time at which it reaches half of it, in windows. With
-    labkit's report, the rank correlation of its Newmark slide (at the best k of
-    :func:`slide_against_motion`) with the displacement within the window, beside that with the
+    the end of the shot, and the time at which it reaches half of it, in windows. Given
+    ``sm``, :func:`slide_against_motion`'s comparison (labkit's slides at its best k), the rank
+    correlation of the slide with the displacement within the window, beside that with the
     displacement at the end. None when the campaign has no search window or no moving shot.
     """
     from scipy.stats import spearmanr
@@ -600,12 +601,8 @@ def motion_time_course(campaign, impacts, labkit_report=None) -> dict | None:
            "window_dem_s": float(np.median([v["window_s"] for v in rows])),
            "sample_windows": float(np.median([v["sample_windows"] for v in rows])),
            "end_windows": float(np.median([v["end_windows"] for v in rows]))}
-    sm = slide_against_motion(impacts, labkit_report)
     if sm is not None and sm["best"] is not None:
-        import pandas as pd
-
-        tab = pd.read_csv(Path(labkit_report) / "criteria_shots.csv")
-        slide = dict(zip(tab["run_id"], tab[f"slide_m_k{sm['best']['k']:.4g}"], strict=True))
+        slide = dict(zip(sm["pairs"]["run_id"], sm["pairs"]["slide_m"], strict=True))
         both = [v for v in rows if v["run_id"] in slide]
         if len(both) >= 3:
             d = np.array([slide[v["run_id"]] for v in both], float)
@@ -869,7 +866,7 @@ def write_campaign_report(campaign_dir, report_dir, labkit_report=None) -> Path:
         figs.append((f, "Base records of the fastest crater and the fastest collapse."))
     sm = slide_against_motion(impacts, labkit_report)
     criteria_html = _criteria_html(labkit_report, sm)
-    tc = motion_time_course(campaign, impacts, labkit_report)
+    tc = motion_time_course(campaign, impacts, sm)
     criteria_html += _time_course_html(tc)
     f = _fig_slide(sm, out) if sm is not None else None
     if f:
