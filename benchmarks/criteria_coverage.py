@@ -22,7 +22,13 @@ that straddles it is 0.05-2 deg below theta_m, the peak's 0.2-4 deg. The familie
 - ``newmark-0.2deg``: 0.25-1 ms at the peak's design (0.2-4 deg), where most shots lie far
   from the slide's boundary (the design measured before 2026-12-18);
 - ``newmark-1ms``: one duration (1 ms) for every shot, 0.05-2 deg: nothing tells the
-  criteria apart.
+  criteria apart;
+- ``newmark-adaptive``, ``peak-adaptive`` (tests/independent_campaigns.py's
+  ADAPTIVE_DESIGNS): 20 shots of that criterion's design above, then four rounds of 10 placed
+  by labkit's adaptive design (labkit.model.design.suggest_shots: each round refits the
+  criteria and shoots where they disagree most; a shot repeats a recorded shot's duration,
+  with a fresh amplitude, at the suggested inclination; where nothing is suggested the round
+  falls back to the family's own design, counted as ``undesigned_shots``).
 
     python benchmarks/criteria_coverage.py [--campaigns 40] [--workers 2] [--families ...]
 
@@ -49,7 +55,16 @@ sys.path.insert(0, str(ROOT))
 
 from labkit.atomic import atomic_write_text  # noqa: E402
 from labkit.model import CRITERIA, compare_criteria, pulse_features  # noqa: E402
-from tests.independent_campaigns import CRITERION_DESIGNS, criterion_campaign  # noqa: E402
+from labkit.model.design import suggest_shots  # noqa: E402
+from tests.independent_campaigns import (  # noqa: E402
+    ADAPTIVE_DESIGNS,
+    CRITERION_DESIGNS,
+    alpha_draws,
+    criterion_campaign,
+    criterion_outcomes,
+)
+
+FAMILIES = {**{k: v + (None, 0) for k, v in CRITERION_DESIGNS.items()}, **ADAPTIVE_DESIGNS}
 
 P68 = math.erf(1 / math.sqrt(2))
 FS = 5e4
@@ -68,15 +83,32 @@ def records(alpha, tau, rng, length_s=5e-3):
 
 def one_campaign(args):
     """Draw campaign ``i`` of family ``j`` from its own seed and compare the criteria."""
-    seed, j, i, gen, durations, below, k, s, d_c, n_shots = args
+    seed, j, i, gen, durations, below, first, rounds, k, s, d_c, n_shots = args
     rng = np.random.default_rng([seed, j, i])
     alpha, tau, th, y, tm, sem = criterion_campaign(rng, gen, k=k, s=s, d_c=d_c,
-                                                    durations=durations, n_shots=n_shots,
-                                                    below_deg=below)
-    cmp = compare_criteria(records(alpha, tau, rng), th, y, tm, theta_m_err_deg=sem)
+                                                    durations=durations,
+                                                    n_shots=first or n_shots, below_deg=below)
+    feats = records(alpha, tau, rng)
+    undesigned = 0
+    for r in range(rounds):  # the adaptive design: refit, shoot where the criteria disagree
+        per = (n_shots - len(y)) // (rounds - r)
+        cmp = compare_criteria(feats, th, y, tm, theta_m_err_deg=sem)
+        nxt = suggest_shots(cmp, feats, tm, per, rng)["shots"]
+        if nxt:
+            t_new = tau[[x["index"] for x in nxt]]
+            th_new = np.array([x["theta_deg"] for x in nxt])
+        else:  # nothing suggested (the criteria predict alike): the lab's own design
+            undesigned += per
+            t_new = np.exp(rng.uniform(math.log(durations[0]), math.log(durations[1]), per))
+            th_new = tm - rng.uniform(below[0], below[1], per)
+        a_new = alpha_draws(rng, per)
+        y = np.r_[y, criterion_outcomes(rng, gen, a_new, t_new, th_new, k, s, d_c)]
+        feats += records(a_new, t_new, rng)
+        alpha, tau, th = np.r_[alpha, a_new], np.r_[tau, t_new], np.r_[th, th_new]
+    cmp = compare_criteria(feats, th, y, tm, theta_m_err_deg=sem)
     return {"preferred": cmp["preferred"], "distinguishable": cmp["distinguishable"],
             "peak_or_time_course": cmp["peak_or_time_course"]["preferred"] or "cannot tell",
-            "collapses": int(np.sum(y)),
+            "collapses": int(np.sum(y)), "undesigned_shots": undesigned,
             "delta_aic": cmp["delta_aic"],
             "covered": {c: bool(f["k_low"] <= k <= f["k_high"])
                         for c, f in cmp["criteria"].items()},
@@ -84,15 +116,17 @@ def one_campaign(args):
                         for c, f in cmp["criteria"].items()}}
 
 
-def summarise(name, gen, durations, below, results, n_shots):
+def summarise(name, gen, durations, below, first, rounds, results, n_shots):
     n = len(results)
     row = {"family": name, "generator": gen, "durations_s": list(durations),
            "below_theta_m_deg": list(below), "n": n, "shots_per_campaign": n_shots,
+           "adaptive": ({"first_shots": first, "rounds": rounds} if rounds else None),
            "collapses_per_campaign": [min(r["collapses"] for r in results),
                                       float(np.median([r["collapses"] for r in results])),
                                       max(r["collapses"] for r in results)],
            "preferred": {c: sum(r["preferred"] == c for r in results) / n for c in CRITERIA},
            "indistinguishable": sum(not r["distinguishable"] for r in results) / n,
+           "undesigned_shots": sum(r["undesigned_shots"] for r in results),
            "peak_or_time_course": {v: sum(r["peak_or_time_course"] == v for r in results) / n
                                    for v in ("peak", "time course", "cannot tell")},
            "coverage": {c: float(np.mean([r["covered"][c] for r in results]))
@@ -102,8 +136,10 @@ def summarise(name, gen, durations, below, results, n_shots):
            "binomial_sd": math.sqrt(P68 * (1 - P68) / n)}
     p = row["preferred"][gen]
     row["preferred_binomial_sd"] = math.sqrt(max(p * (1 - p), 1e-12) / n)
-    print(f"{name:15s} ({gen}, {durations[0] * 1e3:g}-{durations[1] * 1e3:g} ms, "
-          f"{below[0]:g}-{below[1]:g} deg below; n = {n}): preferred " + ", ".join(
+    how = (f"{first} shots {below[0]:g}-{below[1]:g} deg below, then {rounds} designed rounds"
+           if rounds else f"{below[0]:g}-{below[1]:g} deg below")
+    print(f"{name:15s} ({gen}, {durations[0] * 1e3:g}-{durations[1] * 1e3:g} ms, {how}; "
+          f"n = {n}): preferred " + ", ".join(
               f"{c} {v:.2f}" for c, v in row["preferred"].items())
           + f"; cannot tell apart {row['indistinguishable']:.2f}; peak or time course: "
           + ", ".join(f"{v} {x:.2f}" for v, x in row["peak_or_time_course"].items())
@@ -122,8 +158,8 @@ def main(argv=None):
     ap.add_argument("--critical-displacement", type=float, default=1e-8)
     ap.add_argument("--seed", type=int, default=24)
     ap.add_argument("--shots", type=int, default=60, help="shots per campaign")
-    ap.add_argument("--families", default=",".join(CRITERION_DESIGNS),
-                    help=f"which families, of {','.join(CRITERION_DESIGNS)}")
+    ap.add_argument("--families", default=",".join(FAMILIES),
+                    help=f"which families, of {','.join(FAMILIES)}")
     ap.add_argument("--workers", type=int, default=2, help="worker processes")
     ap.add_argument("--name", default="criteria_coverage", help="output file's stem")
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "benchmarks")
@@ -133,22 +169,23 @@ def main(argv=None):
     from benchmarks.startup import cpu_model
 
     want = a.families.split(",")
-    unknown = [f for f in want if f not in CRITERION_DESIGNS]
+    unknown = [f for f in want if f not in FAMILIES]
     if unknown:
-        ap.error(f"--families: unknown {unknown}; expected some of {list(CRITERION_DESIGNS)}")
+        ap.error(f"--families: unknown {unknown}; expected some of {list(FAMILIES)}")
     out = {"k_true": a.k, "scatter_mps2": a.scatter, "critical_displacement_m":
            a.critical_displacement, "cpu": cpu_model(), "workers": a.workers,
            "nominal": P68, "shots_per_campaign": a.shots, "rows": []}
     t0 = time.perf_counter()
-    names = list(CRITERION_DESIGNS)
+    names = list(FAMILIES)
     with ProcessPoolExecutor(a.workers) as pool:
         for name in want:
-            gen, dur, below = CRITERION_DESIGNS[name]
+            gen, dur, below, first, rounds = FAMILIES[name]
             j = names.index(name)
-            jobs = [(a.seed, j, i, gen, dur, below, a.k, a.scatter, a.critical_displacement,
-                     a.shots) for i in range(a.campaigns)]
+            jobs = [(a.seed, j, i, gen, dur, below, first, rounds, a.k, a.scatter,
+                     a.critical_displacement, a.shots) for i in range(a.campaigns)]
             results = list(pool.map(one_campaign, jobs))
-            out["rows"].append(summarise(name, gen, dur, below, results, a.shots))
+            out["rows"].append(summarise(name, gen, dur, below, first, rounds, results,
+                                         a.shots))
     out["wall_s"] = time.perf_counter() - t0
     a.out.mkdir(parents=True, exist_ok=True)
     path = a.out / f"{a.name}.json"

@@ -307,6 +307,24 @@ def criteria_comparison(an: Analysis, level: float | None = None) -> dict:
     return out
 
 
+def criteria_design(an: Analysis, cmp: dict, n: int, seed: int = 0) -> dict:
+    """The next ``n`` shots that best tell the criteria apart
+    (:func:`labkit.model.design.suggest_shots` on the shots ``cmp`` was fitted to, seeded):
+    each a repeat of a recorded shot (its water content ``W`` and projectile) at a new
+    inclination; with the seed."""
+    from .model.design import suggest_shots
+
+    use, tm, _ = criteria_shots(an)
+    feats = [an.ingest.pulses[r] for r in use["run_id"]]
+    out = suggest_shots(cmp, feats, tm, n, np.random.default_rng(seed),
+                        run_ids=list(use["run_id"]), g=an.ingest.campaign.setup.gravity_mps2)
+    w = use["W"].to_numpy(float)
+    for r in out["shots"]:
+        r["W"] = float(w[r["index"]])
+    out["seed"] = seed
+    return out
+
+
 def interval_note(fit) -> str | None:
     """What to say when a fitted k lies outside its own interval (None when it does not)."""
     if fit.status != "fit" or fit.k_low <= fit.k <= fit.k_high:

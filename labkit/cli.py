@@ -130,6 +130,17 @@ def _positive(kind: str, unit: str):
     return conv
 
 
+def _count(text: str) -> int:
+    """A whole number >= 0."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text}")
+    return v
+
+
 # ---------------------------------------------------------------------------------- options
 def _reduction_args(p):
     g = p.add_argument_group("reduction")
@@ -274,6 +285,11 @@ def _add_criteria(s):
     s.add_argument("--data-root", type=Path, action="append", default=[], metavar="DIR",
                    help="a folder outside the campaign where its waveforms may lie")
     _model_args(s)
+    s.add_argument("--next", type=_count, default=0, metavar="N",
+                   help="also suggest N next shots where the fitted criteria disagree most "
+                        "(an adaptive design: each a repeat of a recorded shot at a new "
+                        "inclination; in the JSON as next_shots)")
+    s.add_argument("--seed", type=int, default=0, help="seed of --next's draws")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     _reduction_args(s)
 
@@ -630,13 +646,36 @@ def criteria_text(cmp: dict) -> list[str]:
     return lines
 
 
+def next_shots_text(design: dict) -> list[str]:
+    """The suggested next shots (labkit.model.design) as the lines the terminal prints."""
+    shots = design["shots"]
+    if not shots:
+        return [f"next shots: {design['verdict']}"]
+    names = list(shots[0]["p_collapse"])
+    lines = [f"next shots: {design['verdict']}; an adaptive design (Box & Hill 1967: where "
+             "the criteria fitted so far, weighted by their AIC, disagree most; drawn with "
+             f"probability ~ score^{design['power']:g}, seed {design['seed']}). Each repeats "
+             "a recorded shot's water content and projectile at a new inclination; "
+             "P(collapse) averaged over the campaign's amplitudes:",
+             f"{'like':12} {'W':>7} {'theta [deg]':>11} {'below theta_m':>13} "
+             f"{'pulse [ms]':>10}  P(collapse) {' / '.join(names):31} {'score':>8}"]
+    for r in shots:
+        p = " / ".join(f"{r['p_collapse'][c]:.2f}" for c in names)
+        lines.append(f"{r['like']:12} {r['W']:7.4g} {r['theta_deg']:11.3f} "
+                     f"{r['below_theta_m_deg']:13.3f} {r['duration_s'] * 1e3:10.3g}  "
+                     f"{p:43} {r['score']:8.3g}")
+    return lines
+
+
 def _cmd_criteria(a) -> int:
-    from .analysis import analyse_campaign, criteria_comparison, json_safe
+    from .analysis import analyse_campaign, criteria_comparison, criteria_design, json_safe
 
     an = analyse_campaign(a.campaign, reduction=_reduction_overrides(a), progress=not a.quiet,
                           w_range=tuple(a.w_range), n_draws=2000,
                           theta_m_mode=_theta_m_mode(a), data_roots=a.data_root)
     cmp = criteria_comparison(an)
+    if a.next:
+        cmp["next_shots"] = criteria_design(an, cmp, a.next, a.seed)
     if a.json:
         print(json.dumps(json_safe(cmp), indent=1, allow_nan=False))
     else:
@@ -648,6 +687,9 @@ def _cmd_criteria(a) -> int:
               "(full width at half the peak)")
         for line in criteria_text(cmp):
             print(f"  {line}")
+        if a.next:
+            for line in next_shots_text(cmp["next_shots"]):
+                print(f"  {line}")
     for n in an.notes:
         print(f"  note: {n}", file=sys.stderr)
     return 1 if an.ingest.n_rejected else 0

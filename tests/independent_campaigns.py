@@ -89,6 +89,44 @@ CRITERION_DESIGNS = {
     "newmark-1ms": ("newmark", (1e-3, 1e-3), (0.05, 2.0)),
 }
 
+#: Adaptive campaigns (labkit.model.design): name -> (generating criterion, durations [s],
+#: the first shots' inclinations below theta_m [deg], how many shots first, rounds of
+#: designed shots). The first shots follow the design of the same criterion above; each round
+#: refits the criteria and shoots (n_shots - first) / rounds more where they disagree, each a
+#: repeat of a recorded shot's projectile (its pulse duration) with a fresh amplitude.
+ADAPTIVE_DESIGNS = {
+    "newmark-adaptive": ("newmark", (0.1e-3, 1e-3), (0.05, 2.0), 20, 4),
+    "peak-adaptive": ("peak", (0.1e-3, 1e-3), (0.2, 4.0), 20, 4),
+}
+
+
+def alpha_draws(rng: np.random.Generator, n: int, alpha_mean: float = 8.2,
+                alpha_sd: float = 3.0) -> np.ndarray:
+    """alpha_peak [m/s2] of n shots, gamma distributed as in the campaigns."""
+    shape = (alpha_mean / alpha_sd) ** 2
+    return rng.gamma(shape, alpha_mean / shape, n)
+
+
+def criterion_outcomes(rng: np.random.Generator, criterion: str, alpha, tau, theta,
+                       k: float = 0.034, s: float = 0.02, d_c: float = 1e-8,
+                       theta_m: float = 68.4) -> np.ndarray:
+    """Outcomes (True: collapse) of shots of alpha_peak ``alpha`` [m/s2], half-sine pulses of
+    length ``tau`` [s] at inclinations ``theta`` [deg], the threshold scattered by s [m/s2]
+    (one normal draw per shot), decided by ``criterion`` as :func:`criterion_campaign`
+    says; theta_m the true one [deg]."""
+    alpha, tau, theta = (np.asarray(v, float) for v in (alpha, tau, theta))
+    eps = s * rng.standard_normal(alpha.size)
+    t, tm = np.radians(theta), math.radians(theta_m)
+    a_c = G * np.cos(t) - G * np.sin(t) / math.tan(tm)  # the paper's critical acceleration
+    if criterion == "peak":
+        return k * alpha > a_c + eps
+    if criterion == "newmark":
+        mu = math.tan(tm)
+        d = np.array([half_sine_newmark(mu * k * a, mu * (c + e), T) if c + e > 0 else math.inf
+                      for a, c, e, T in zip(alpha, a_c, eps, tau, strict=True)])
+        return d > d_c
+    raise ValueError(criterion)
+
 
 def criterion_campaign(rng: np.random.Generator, criterion: str = "peak", k: float = 0.034,
                        s: float = 0.02, d_c: float = 1e-8, theta_m: float = 68.4,
@@ -107,16 +145,5 @@ def criterion_campaign(rng: np.random.Generator, criterion: str = "peak", k: flo
     tm_mean, tm_sem, theta, alpha = _plateau_draws(rng, theta_m, theta_m_sd, n_theta_m,
                                                    below_deg, alpha_mean, alpha_sd, n_shots)
     tau = np.exp(rng.uniform(math.log(durations[0]), math.log(durations[1]), n_shots))
-    eps = s * rng.standard_normal(n_shots)
-    t, tm = np.radians(theta), math.radians(theta_m)
-    a_c = G * np.cos(t) - G * np.sin(t) / math.tan(tm)  # the paper's critical acceleration
-    if criterion == "peak":
-        collapse = k * alpha > a_c + eps
-    elif criterion == "newmark":
-        mu = math.tan(tm)
-        d = np.array([half_sine_newmark(mu * k * a, mu * (c + e), T) if c + e > 0 else math.inf
-                      for a, c, e, T in zip(alpha, a_c, eps, tau, strict=True)])
-        collapse = d > d_c
-    else:
-        raise ValueError(criterion)
+    collapse = criterion_outcomes(rng, criterion, alpha, tau, theta, k, s, d_c, theta_m)
     return alpha, tau, theta, collapse, tm_mean, tm_sem

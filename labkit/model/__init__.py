@@ -1,6 +1,7 @@
 """The collapse model: theta_m(W), the block model, k from the attenuation law, k from shots, each
 question in its own module (issue 24): :mod:`.block`, :mod:`.theta_m`, :mod:`.k_law`,
-:mod:`.k_shots`, and which part of the pulse collapses the layer: :mod:`.criteria`.
+:mod:`.k_shots`, and which part of the pulse collapses the layer: :mod:`.criteria`, with
+where to shoot next to tell its criteria apart: :mod:`.design`.
 Every public name is importable from ``labkit.model`` as before.
 
 Equations cite the paper (Takizawa et al., Sec. 4):
@@ -29,6 +30,7 @@ from .criteria import (
     pulse_features,
     shot_slides,
 )
+from .design import collapse_probabilities, discrimination_scores, suggest_shots
 from .k_law import (
     ONE_SIGMA,
     Base,
@@ -56,4 +58,5 @@ __all__ = [
     "CRITERIA", "CriterionFit", "PulseFeatures", "arias_intensity", "compare_criteria",
     "fit_criterion", "impulse_above", "newmark_displacement", "pulse_features",
     "shot_slides", "AIC_INDISTINCT", "peak_or_time_course", "TIME_COURSE",
+    "suggest_shots", "discrimination_scores", "collapse_probabilities",
 ]
