@@ -35,7 +35,7 @@ def test_the_tours_labkit_commands_run_as_printed(tmp_path):
     labkit = [c for c in _tour_commands() if c.startswith("labkit ")
               and "--attenuation runs/quick" not in c and "runs/wet_quick" not in c]
     assert [c.split()[1] for c in labkit] == ["synth", "pick", "ingest", "report", "k",
-                                               "criteria"]
+                                               "criteria", "criteria"]
     for c in labkit:
         args = shlex.split(c)
         r = subprocess.run([exe, *args[1:]], cwd=tmp_path, capture_output=True, text=True,

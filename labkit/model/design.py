@@ -19,8 +19,8 @@ alpha_peak deciles (a record scaled by c scales the peak, the impulse and the sl
 block's displacement at a level scaled alike by c, and Arias intensity by c^2).
 
 The next shots are drawn at random (seeded) from the candidates with probability
-proportional to score^:data:`SCORE_POWER`, so that a batch spreads over the regions where
-the criteria disagree instead of repeating one shot.
+proportional to the score raised to :data:`SCORE_POWER`, so that a batch spreads over the
+regions where the criteria disagree instead of repeating one shot.
 """
 
 from __future__ import annotations
@@ -202,7 +202,8 @@ def suggest_shots(cmp: dict, features, theta_m_deg, n: int, rng: np.random.Gener
                   run_ids=None, offsets_deg=DESIGN_OFFSETS_DEG, alpha_like=None,
                   power: float = SCORE_POWER, g: float = STANDARD_GRAVITY_MPS2) -> dict:
     """The next ``n`` shots: drawn from the candidates (a shot like recorded shot j, at
-    theta_m - offset) with probability proportional to :func:`discrimination_scores`^power.
+    theta_m - offset) with probability proportional to :func:`discrimination_scores` raised
+    to ``power``.
 
     Returns
     -------
