@@ -103,12 +103,7 @@ def _memory_bytes() -> int | None:
 
 def _draws(text: str) -> int:
     """--draws: an integer >= 1 whose draws fit in half the machine's memory."""
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number of draws, got {text!r}") from None
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"expected at least 1 draw, got {n}")
+    n = _whole(text, 1, "of draws")
     mem = _memory_bytes()
     if mem is not None and n * BYTES_PER_DRAW > mem // 2:
         most = mem // 2 // BYTES_PER_DRAW
@@ -130,15 +125,21 @@ def _positive(kind: str, unit: str):
     return conv
 
 
-def _count(text: str) -> int:
-    """A whole number >= 0."""
+def _whole(text: str, least: int, what: str = "") -> int:
+    """A whole number >= ``least``; ``what`` names it in the message ('of draws')."""
+    name = f"a whole number{' ' + what if what else ''}"
     try:
         v = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text}")
+        raise argparse.ArgumentTypeError(f"expected {name}, got {text!r}") from None
+    if v < least:
+        raise argparse.ArgumentTypeError(f"expected {name} >= {least}, got {v}")
     return v
+
+
+def _count(text: str) -> int:
+    """A whole number >= 0 (--next)."""
+    return _whole(text, 0)
 
 
 # ---------------------------------------------------------------------------------- options

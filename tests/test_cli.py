@@ -340,7 +340,7 @@ def test_the_main_job_writes_where_git_does_not_track():
     (["--impact-mm", "nan,0"], "expected finite numbers, got 'nan,0'"),
     (["--beta0", "0.33", "--gamma2", "nan"], "expected a finite number, got nan"),
     (["--method", "montecarlo", "--draws", "1000000000000"], "more than half this machine's memory"),
-    (["--method", "montecarlo", "--draws", "0"], "expected at least 1 draw"),
+    (["--method", "montecarlo", "--draws", "0"], "expected a whole number of draws >= 1, got 0"),
     (["--level", "inf"], "expected a finite number"),
 ])
 def test_k_refuses_numbers_outside_their_range_with_a_message(capsys, args, msg):
