@@ -140,3 +140,22 @@ def test_nothing_to_tell_apart_suggests_nothing():
     assert discrimination_scores(far, [f], tm).max() < 1e-12
     with pytest.raises(ValueError, match="n: expected >= 0"):
         suggest_shots(far, [f], tm, -1, np.random.default_rng(0))
+
+
+def test_a_theta_m_per_shot_puts_each_candidate_below_its_own():
+    """With theta_m per shot (the analysis' W-interpolated rule) a candidate like shot j is
+    shot at shot j's water content: its inclination is theta_m[j] - offset, and its margins
+    use theta_m[j] (the probabilities of a shot at 68.4 deg and of its copy at 60 deg, both
+    the same offset below their own theta_m, differ as their a_c do)."""
+    tm = np.array([68.4, 60.0])
+    s, k1, k2 = 0.02, 0.03, 0.05
+    f = pulse_features(_record(8.0, 0.5e-3), FS)
+    c = k2 * f.alpha / math.sqrt(f.arias_mps)
+    cmp = {"criteria": {"peak": _fit(k1, s, float("nan")), "arias": _fit(c, s, float("nan"))},
+           "delta_aic": {"peak": 0.0, "arias": 0.0}}
+    design = suggest_shots(cmp, [f, f], tm, 30, np.random.default_rng(3), run_ids=["A", "B"])
+    assert {r["like"] for r in design["shots"]} == {"A", "B"}
+    for r in design["shots"]:
+        assert r["theta_deg"] == pytest.approx(tm[r["index"]] - r["below_theta_m_deg"])
+        m = collapse_margin(r["theta_deg"], tm[r["index"]])
+        assert r["p_collapse"]["peak"] == pytest.approx(special.ndtr((k1 * f.alpha - m) / s))
