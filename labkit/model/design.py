@@ -236,8 +236,12 @@ def suggest_shots(cmp: dict, features, theta_m_deg, n: int, rng: np.random.Gener
                           "apart; a pulse of another duration might")
         return out
     wts = np.where(sc > 0, sc, 0.0) ** power
-    if n == 0 or not wts.sum() > 0:
-        out["verdict"] = f"{n} shots asked"
+    if not wts.sum() > 0:
+        out["verdict"] = ("no shot suggested: one criterion holds all the weight (the others' "
+                          "AIC lie so far above it that their disagreement scores zero)")
+        return out
+    if n == 0:
+        out["verdict"] = "0 shots asked"
         return out
     pick = rng.choice(wts.size, n, p=(wts / wts.sum()).ravel())
     tm_shot = np.broadcast_to(np.asarray(theta_m_deg, float), (len(features),))
