@@ -93,21 +93,28 @@ def collapse_probabilities(fits: dict, features, theta_deg, theta_m_deg=None,
     dict
         name -> array of probabilities, of the broadcast shape.
     """
-    peak, arias, nm, imp, alpha = _stack(list(features))
+    stacked = _stack(list(features))
     th = np.asarray(theta_deg, float)
     out = {}
     for name, f in fits.items():
-        if not (np.isfinite(f.get("aic", np.nan)) and np.isfinite(f["k"])
-                and f["s_mps2"] > 0):
-            continue
-        tm = f["theta_m_deg"] if theta_m_deg is None else theta_m_deg
-        tm = np.broadcast_to(np.asarray(tm, float), peak.shape)
-        mu = np.tan(np.deg2rad(tm))
-        p = f["threshold"] if np.isfinite(f["threshold"]) else 1.0
-        y = _demand(name, f["k"], p, peak, arias, nm, imp, mu, alpha)
-        m = collapse_margin(th, tm, g)
-        out[name] = special.ndtr((y - m) / f["s_mps2"])
+        tm = f.get("theta_m_deg") if theta_m_deg is None else theta_m_deg
+        p = _probability(name, f, stacked, th, tm, g)
+        if p is not None:
+            out[name] = p
     return out
+
+
+def _probability(name: str, f: dict, stacked: tuple, th, tm, g: float):
+    """:func:`collapse_probabilities` of one criterion on :func:`_stack`'s arrays; None where
+    the criterion is unfitted."""
+    if not (np.isfinite(f.get("aic", np.nan)) and np.isfinite(f["k"]) and f["s_mps2"] > 0):
+        return None
+    peak, arias, nm, imp, alpha = stacked
+    tm = np.broadcast_to(np.asarray(tm, float), peak.shape)
+    mu = np.tan(np.deg2rad(tm))
+    p = f["threshold"] if np.isfinite(f["threshold"]) else 1.0
+    y = _demand(name, f["k"], p, peak, arias, nm, imp, mu, alpha)
+    return special.ndtr((y - collapse_margin(th, tm, g)) / f["s_mps2"])
 
 
 def _weights(cmp: dict) -> dict:
@@ -141,12 +148,12 @@ def _design_table(cmp: dict, features, theta_m_deg, offsets_deg, alpha_like, g):
     mean_p = {}
     ok = alpha > 0
     for q in targets:
-        scaled = [scaled_features(f, q / a) if a > 0 else f
-                  for f, a in zip(features, alpha, strict=True)]
+        stacked = _stack([scaled_features(f, q / a) if a > 0 else f
+                          for f, a in zip(features, alpha, strict=True)])
         P = {}
         for c in names:
-            tm = _criterion_theta_m(fits[c], theta_m_deg, n)
-            pc = collapse_probabilities({c: fits[c]}, scaled, theta, tm, g).get(c)
+            pc = _probability(c, fits[c], stacked, theta,
+                              _criterion_theta_m(fits[c], theta_m_deg, n), g)
             if pc is not None:
                 P[c] = pc
                 mean_p[c] = mean_p.get(c, 0.0) + pc / len(targets)
