@@ -42,28 +42,67 @@ def _g(x: float) -> str:
     return f"{x:.4g}" if 1e-3 <= abs(x) < 1e5 or x == 0 else f"{x:.3g}"
 
 
+def _interval_words(fit: ShotFit) -> str:
+    """The interval in words by its kind: two-sided, or a one-sided bound."""
+    lvl = f"{fit.level:.0%}"
+    if fit.bound == "upper":
+        return (f"k < {_g(fit.k_high)} ({lvl}, one-sided: the shots allow k -> 0, the "
+                "inclination alone)")
+    if fit.bound == "lower":
+        return f"k > {_g(fit.k_low)} ({lvl}, one-sided: the shots allow k up to the prior's top)"
+    if fit.bound == "none":
+        return "k not bounded by the shots"
+    return f"{lvl} interval {_g(fit.k_low)} - {_g(fit.k_high)}"
+
+
 def k_shots_text(fit: ShotFit) -> str:
     """k from the shots in words: a value with its interval where it was fitted, a bound
-    where the shots only bound it (never a point value then)."""
+    where the shots only bound it (never a point value then); a one-sided interval said as
+    one ("k < 0.012")."""
     lvl = f"{fit.level:.0%}"
     if fit.status == "too_few":
         return f"not estimated ({fit.message})"
     if fit.status == "one_class":
         lo, hi = fit.k95
-        side = f"k < {_g(hi)}" if np.isfinite(hi) else f"k > {_g(lo)}"
+        side = f"k < {_g(hi)}" if np.isfinite(hi) and lo == 0 else f"k > {_g(lo)}"
         return (f"{side} (95 %, one-sided): {fit.message.split(':')[0]}; a bound, not a fit "
                 f"(n = {fit.n})")
     if fit.status == "separated":
         # the separating range holds at one theta_m; the interval integrates over its
         # uncertainty where theta_m is a nuisance parameter, so the two may not overlap
         over = " over theta_m's uncertainty too" if fit.interval_over_theta_m else ""
-        return (f"{_g(fit.k_low)} < k < {_g(fit.k_high)} ({lvl}; 95 %: {_g(fit.k95[0])} - "
-                f"{_g(fit.k95[1])}{over}), a bound: the {fit.n} outcomes are perfectly "
+        iv = (f"{_g(fit.k_low)} < k < {_g(fit.k_high)} ({lvl}; 95 %: {_g(fit.k95[0])} - "
+              f"{_g(fit.k95[1])}{over})" if fit.bound == "two-sided" else _interval_words(fit))
+        return (f"{iv}, a bound: the {fit.n} outcomes are perfectly "
                 f"separated (every k in {_g(fit.k_separating[0])} - "
                 f"{_g(fit.k_separating[1])} classifies them all {separating_at(fit)}), so "
                 "the scatter and k cannot be fitted")
+    if fit.bound in ("upper", "lower", "none"):
+        return (f"{_interval_words(fit)}; maximum likelihood {_g(fit.k)} (n = {fit.n}; "
+                f"threshold scatter s = {_g(fit.s_mps2)} m/s2)")
     return (f"{_g(fit.k)}, {lvl} interval {_g(fit.k_low)} - {_g(fit.k_high)} "
             f"(maximum likelihood, n = {fit.n}; threshold scatter s = {_g(fit.s_mps2)} m/s2)")
+
+
+def prior_text(fit: ShotFit) -> str | None:
+    """The prior on k and how far the interval moves under others, in words (None where
+    nothing was integrated)."""
+    sens = fit.prior_sensitivity or {}
+    alts = sens.get("alternatives") or []
+    if not alts:
+        return None
+    worst = max(alts, key=lambda r: r["shift"] if np.isfinite(r["shift"]) else -1)
+
+    def iv(r):
+        return (f"k < {_g(r['k_high'])}" if r["bound"] == "upper" else
+                f"k > {_g(r['k_low'])}" if r["bound"] == "lower" else
+                f"{_g(r['k_low'])} - {_g(r['k_high'])}")
+
+    return (f"Prior: {fit.prior} (k is the fraction of the sensor's acceleration the layer "
+            "takes, at most 1; uniform so that k -> 0, the inclination alone, needs no cut-off), "
+            "s uniform on (0, s_max]. Under other priors the interval moves by at most "
+            f"{worst['shift']:.2f} of its width ({worst['prior']}: {iv(worst)}); "
+            + "; ".join(f"{r['prior']}: {iv(r)}" for r in alts if r is not worst) + ".")
 
 
 def separating_at(fit: ShotFit, html: bool = False) -> str:

@@ -590,11 +590,13 @@ def _theta_m_mode(a) -> str:
 
 def _print_analysis(an, prefix: str):
     """What the report says in words, in the terminal too: exclusions, bounds, warnings."""
-    from .analysis import k_shots_text
+    from .analysis import k_shots_text, prior_text
 
     print(f"  k from the attenuation law: {an.k_linear.k:.4f} +/- {an.k_linear.k_err:.4f} "
           f"(68 %, linear)")
     print(f"  k from the shots: {k_shots_text(an.shot_fit)}")
+    if (said := prior_text(an.shot_fit)) is not None:
+        print(f"    {said}")
     for n in an.notes:
         print(f"  note: {n}", file=sys.stderr)
 
@@ -622,21 +624,26 @@ def criteria_text(cmp: dict) -> list[str]:
 
     lvl = f"{cmp['level']:.0%}"
     lines = [f"{'criterion':9} {'k (' + lvl + ')':28} {'threshold (' + lvl + ')':34} "
-             f"{'s [m/s2]':>9} {'log L':>8} {'AIC':>8} {'dAIC':>6} misclassified"]
+             f"{'s':>12} {'log L':>8} {'AIC':>8} {'dAIC':>6} misclassified"]
     for name, f in cmp["criteria"].items():
         if f["status"] == "too_few":
             lines.append(f"{name:9} not fitted: {f['message']}")
             continue
-        unit = "" if f["k_unit"] == "-" else f" {f['k_unit']}"
-        hi = _g(f["k_high"]) + (" assumed" if f.get("k_high_assumed") else "")
-        k = f"{_g(f['k'])} ({_g(f['k_low'])}-{hi}){unit}"
+        unit = "" if f["k_unit"] in ("-", "") else f" {f['k_unit']}"
+        if math.isfinite(f["k"]) or math.isfinite(f["k_low"]):
+            hi = _g(f["k_high"]) + (" assumed" if f.get("k_high_assumed") else "")
+            k = f"{_g(f['k'])} ({_g(f['k_low'])}-{hi}){unit}"
+        else:
+            k = "- (no pulse)"
         if math.isfinite(f["threshold"]):
-            thr = (f"{_g(f['threshold'])} ({_g(f['threshold_low'])}-"
+            what = "delta " if name == "angle" else ""
+            thr = (f"{what}{_g(f['threshold'])} ({_g(f['threshold_low'])}-"
                    f"{_g(f['threshold_high'])}) {f['threshold_unit']}")
         else:
             thr = "-"
+        s = (f"{_g(f['s_deg'])} deg" if name == "angle" else f"{_g(f['s_mps2'])} m/s2")
         d = cmp["delta_aic"].get(name, float("nan"))
-        lines.append(f"{name:9} {k:28} {thr:34} {_g(f['s_mps2']):>9} {f['loglik']:8.2f} "
+        lines.append(f"{name:9} {k:28} {thr:34} {s:>12} {f['loglik']:8.2f} "
                      f"{f['aic']:8.2f} {d:6.2f} {len(f['misclassified'])} of {f['n']}")
     lines.append(f"verdict: {cmp['verdict']}")
     if cmp.get("peak_or_time_course"):

@@ -22,7 +22,7 @@ import numpy as np
 import pandas as pd
 
 from . import __version__
-from .analysis import AIC_INDISTINCT, Analysis, json_safe, k_shots_text, separating_at
+from .analysis import Analysis, json_safe, k_shots_text, prior_text, separating_at
 from .atomic import atomic_write_text
 from .figures import (
     alpha_theta_diagram,
@@ -306,6 +306,8 @@ def write_report(a: Analysis, out_dir, *, title: str | None = None, command: str
         fit_text += (f" Misclassified {fit.misclassification_rate:.1%} of {fit.n} shots; "
                      f"s = {readable(fit.s_mps2)} +/- {readable(fit.s_err_mps2)} m/s2.")
     fit_text += f" Interval: {html.escape(fit.interval_method)}."
+    if (said := prior_text(fit)) is not None:
+        fit_text += " " + html.escape(said)
     agree = ""
     if fit.status == "fit" and np.isfinite(fit.k):
         d = abs(np.log(fit.k) - np.log(a.k_linear.k))
@@ -492,18 +494,24 @@ def _criteria_section(a: Analysis, out: Path):
         if f["status"] == "too_few":
             rows.append({"criterion": name, f"k ({lvl} interval)": f["message"]})
             continue
-        unit = "" if f["k_unit"] == "-" else f" {f['k_unit']}"
-        thr = (f"{readable(f['threshold'])} ({readable(f['threshold_low'])} - "
+        unit = "" if f["k_unit"] in ("-", "") else f" {f['k_unit']}"
+        thr = (("δ = " if name == "angle" else "")
+               + f"{readable(f['threshold'])} ({readable(f['threshold_low'])} - "
                f"{readable(f['threshold_high'])}) {f['threshold_unit']}"
                if np.isfinite(f["threshold"]) else "none")
+        if name == "angle":
+            kcell = "none: the pulse is not read"
+        elif f.get("bound") == "upper":
+            kcell = f"{readable(f['k'])} (k < {readable(f['k_high'])}, one-sided){unit}"
+        else:
+            kcell = (f"{readable(f['k'])} ({readable(f['k_low'])} - {readable(f['k_high'])}"
+                     f"{', the largest k assumed' if f.get('k_high_assumed') else ''}){unit}")
         rows.append({
             "criterion": name,
-            f"k ({lvl} interval)": f"{readable(f['k'])} ({readable(f['k_low'])} - "
-                                   f"{readable(f['k_high'])}"
-                                   f"{', the largest k assumed' if f.get('k_high_assumed') else ''}"
-                                   f"){unit}",
+            f"k ({lvl} interval)": kcell,
             f"threshold ({lvl} interval)": thr,
-            "threshold scatter s [m/s2]": readable(f["s_mps2"]),
+            "threshold scatter s": (f"{readable(f['s_deg'])} deg" if name == "angle" else
+                                    f"{readable(f['s_mps2'])} m/s2"),
             "log-likelihood": f"{f['loglik']:.2f}", "AIC": f"{f['aic']:.2f}",
             "AIC above the lowest": f"{cmp['delta_aic'].get(name, float('nan')):.2f}",
             "misclassified shots": (f"{len(f['misclassified'])} of {f['n']}"
@@ -549,28 +557,46 @@ def _criteria_section(a: Analysis, out: Path):
     ptc_html = (f"<p class=\"{'ok' if ptc.get('preferred') else 'warn'}\">The peak or the "
                 f"pulse's time course (newmark, impulse, arias together): "
                 f"<b>{html.escape(ptc['verdict'])}.</b></p>" if ptc else "")
+    sel = cmp.get("selection") or {}
+    tests = sel.get("tests") or []
+    test_rows = pd.DataFrame([{
+        "richer": t["richer"], "simpler": t["simpler"], "test": t["test"],
+        "statistic": (f"LR = {t['statistic']:.2f}" if t["test"] != "AIC" else
+                      f"AIC lower by {t['statistic']:.2f}"),
+        "rejects the simpler (above)": f"{'yes' if t['rejects'] else 'no'} "
+                                       f"({t['critical']:.2f})"} for t in tests])
+    pulse = sel.get("pulse_matters")
+    pulse_html = ("" if pulse is None else
+                  "<p class='warn'><b>The outcomes are explained by the inclination alone</b>: "
+                  "no criterion that reads the pulse beats the distance below "
+                  "&theta;<sub>m</sub>.</p>" if not pulse else "")
+    n_fit = next((f["n"] for f in crit.values() if f["status"] != "too_few"), 0)
     html_ = f"""<h2>Which part of the pulse collapses the layer</h2>
-<p>Four criteria fitted to the same {crit['peak']['n']} shots as k from the shots, with one
+<p>Five criteria fitted to the same {n_fit} shots as k from the shots, with one
 likelihood: P(collapse) = &Phi;((Y* &minus; a<sub>c</sub>) / s), Y* the critical level the shot
-can overcome. <b>peak</b> (the paper's): Y* = k &alpha;<sub>peak</sub>. <b>newmark</b>
+can overcome. <b>angle</b>, the null model every other must beat, reads no pulse:
+P(collapse) = &Phi;((&theta; &minus; (&theta;<sub>m</sub> &minus; &delta;)) / s), &delta; and s in
+degrees (the layer gives way within &delta; of its slip angle). <b>peak</b> (the paper's):
+Y* = k &alpha;<sub>peak</sub>. <b>newmark</b>
 (Newmark 1965): the block of friction tan &theta;<sub>m</sub> slides while k a(t) &gt; a<sub>c</sub>
 and stops after; collapse when its slide D exceeds D<sub>c</sub>. <b>impulse</b>: the impulse of
 k a(t) above a<sub>c</sub> exceeds J<sub>c</sub>. <b>arias</b>: c &radic;I<sub>a</sub> &gt;
-a<sub>c</sub> (Arias intensity; c replaces k). AIC = 2 &times; parameters &minus; 2 log L; a
-difference below {AIC_INDISTINCT:g} does not tell two criteria apart. {dur}</p>
-<p class="{'ok' if cmp['distinguishable'] else 'warn'}"><b>{html.escape(cmp['verdict'])}.</b></p>
-{ptc_html}{_table(pd.DataFrame(rows))}{notes}{fig_html}
+a<sub>c</sub> (Arias intensity; c replaces k). AIC = 2 &times; parameters &minus; 2 log L. {dur}</p>
+<p>The rule: {html.escape(sel.get("rule", ""))}</p>
+<p class="{'ok' if cmp['distinguishable'] and pulse is not False else 'warn'}"><b>{html.escape(cmp['verdict'])}.</b></p>
+{pulse_html}{ptc_html}{_table(pd.DataFrame(rows))}{notes}
+<p>Each richer criterion against each simpler one (the tests of the rule):</p>
+{_table(test_rows) if len(test_rows) else ""}{fig_html}
 <p>Intervals: peak and arias as k from the shots (the likelihood integrated over s and
-&theta;<sub>m</sub>); newmark and impulse: the likelihood-ratio set of the profile likelihood,
-because k and the threshold trade off along a ridge (at yields far below the peak the slide
-depends on the impulse alone) over which no prior is neutral; their k is searched up to
-{K_MAX:g}, the largest k assumed (the layer takes no more of the pulse than the sensor records),
-and a set that reaches it says so. How often each interval holds the true k is measured on
-generated campaigns by benchmarks/criteria_coverage.py (0.60-0.68 at 68 % on 60-240 shots).
-The peak or the time course: the time course is preferred when its best criterion's AIC lies
-more than {AIC_INDISTINCT:g} below the peak's; the peak when every time-course criterion lies
-more than {AIC_INDISTINCT:g} above it, or nests it (newmark, impulse) without lowering the AIC.
-Every number is in
+&theta;<sub>m</sub>, k uniform on (0, {K_MAX:g}], one-sided where the shots allow an end);
+angle's &delta; and newmark's and impulse's k: the likelihood-ratio set of the profile
+likelihood (for newmark and impulse because k and the threshold trade off along a ridge, at
+yields far below the peak the slide depends on the impulse alone, over which no prior is
+neutral); their k is searched up to {K_MAX:g}, the largest k assumed (the layer takes no more of
+the pulse than the sensor records), and a set that reaches it says so. How often each interval
+holds the true k is measured on generated campaigns by benchmarks/criteria_coverage.py. The
+peak or the time course, by the same tests: newmark and impulse nest the peak and reject it by
+the boundary likelihood-ratio test, arias by AIC. Every number is in
 <code>criteria.json</code>; each shot's pulse duration, Arias intensity and Newmark slide at k
 from {SLIDE_K_GRID[0]:g} to {SLIDE_K_GRID[-1]:g} in <code>criteria_shots.csv</code>.</p>"""
     return html_, f4

@@ -264,13 +264,18 @@ def test_time_course_k_stops_at_one_and_says_so():
 
 
 def test_one_duration_says_the_criteria_cannot_be_told_apart():
-    """All pulses 1 ms long: peak and slide rank the shots alike, so the output says so."""
+    """All pulses 1 ms long: peak and Arias intensity rank the shots alike (sqrt(I_a) is
+    proportional to alpha_peak at one pulse shape), so the output says they are not told
+    apart; newmark and impulse nest the peak and do not reject it (the boundary
+    likelihood-ratio test), so the peak, the simpler, is preferred over them."""
     rng = np.random.default_rng(11)
     alpha, tau, th, y, tm, sem = criterion_campaign(rng, "peak", s=0.05,
                                                     durations=(1e-3, 1e-3))
     cmp = compare_criteria(_features(alpha, tau, rng), th, y, tm, theta_m_err_deg=sem)
     assert not cmp["distinguishable"]
-    assert "cannot tell the criteria apart" in cmp["verdict"]
+    assert cmp["preferred"] in ("peak", "arias")
+    assert cmp["selection"]["tied"] == ["arias" if cmp["preferred"] == "peak" else "peak"]
+    assert "not told apart" in cmp["verdict"]
     assert cmp["durations_s"][1] == pytest.approx(cmp["durations_s"][0], rel=0.1)
 
 
@@ -293,7 +298,7 @@ def test_criteria_cli_json_on_a_newmark_campaign(tmp_path, capsys):
     capsys.readouterr()
     assert main(["criteria", str(tmp_path / "c"), "--json", "--quiet"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert set(out["criteria"]) == {"peak", "newmark", "impulse", "arias"}
+    assert set(out["criteria"]) == {"angle", "peak", "newmark", "impulse", "arias"}
     for f in out["criteria"].values():
         assert {"k", "k_low", "k_high", "loglik", "aic", "misclassified", "n"} <= set(f)
     best = min(out["criteria"], key=lambda c: out["criteria"][c]["aic"])
@@ -415,32 +420,75 @@ def test_motion_time_course_of_known_motions(tmp_path):
     assert motion_time_course(tmp_path / "nowhere", impacts) is None
 
 
-def _fit(aic, threshold_low=float("nan")):
-    return {"aic": aic, "threshold_low": threshold_low}
+def _fit(aic, threshold_low=float("nan"), n_par=None, name=""):
+    n_par = n_par if n_par is not None else (3 if name in ("newmark", "impulse") else 2)
+    return {"aic": aic, "threshold_low": threshold_low, "loglik": n_par - aic / 2}
 
 
 def test_peak_or_time_course_rule():
-    """The family verdict (labkit.model.criteria.peak_or_time_course): the time course when
-    its best criterion's AIC is more than 2 below the peak's; the peak when every time-course
-    criterion is more than 2 above it or nests it without lowering the AIC (newmark and
-    impulse at D_c -> 0 are the peak plus one parameter: +2.00); else the shots cannot tell."""
+    """The family verdict (labkit.model.criteria.peak_or_time_course): newmark and impulse
+    nest the peak (D_c -> 0) and reject it by the boundary likelihood-ratio test (LR > 2.71,
+    Self & Liang 1987); arias, not nested, by an AIC more than 2 lower. The time course where
+    one rejects the peak; the peak where none does and arias lies more than 2 above it; else
+    the shots cannot tell."""
     from labkit.model import peak_or_time_course
 
-    nest = {"peak": _fit(10.0), "newmark": _fit(12.0, 0.0), "impulse": _fit(12.0, 0.0),
+    def nm(aic, name="newmark"):
+        return _fit(aic, 0.0, name=name)
+
+    nest = {"peak": _fit(10.0), "newmark": nm(12.0), "impulse": nm(12.0, "impulse"),
             "arias": _fit(25.0)}
     v = peak_or_time_course(nest)
     assert v["preferred"] == "peak" and v["delta_aic"] == pytest.approx(-2.0)
-    assert "nest the peak" in v["verdict"]
+    assert "newmark LR 0.00" in v["verdict"] and "none rejects it" in v["verdict"]
     v = peak_or_time_course({**nest, "arias": _fit(11.0)})  # arias within 2: cannot tell
-    assert v["preferred"] is None and v["best_time_course"] == "arias"
-    v = peak_or_time_course({**nest, "newmark": _fit(9.0, 1e-9)})  # lowers the AIC by 1
-    assert v["preferred"] is None
-    v = peak_or_time_course({**nest, "newmark": _fit(7.5, 1e-9)})
-    assert v["preferred"] == "time course" and v["best_time_course"] == "newmark"
-    assert "2.5 below the peak's" in v["verdict"]
+    assert v["preferred"] is None and "arias's AIC +1.0" in v["verdict"]
+    # newmark's AIC 1 below the peak's: LR = 2 (log L gain) = 2 x 1.5 = 3.0 > 2.71: rejects
+    v = peak_or_time_course({**nest, "newmark": nm(9.0)})
+    assert v["preferred"] == "time course" and "newmark LR 3.00" in v["verdict"]
+    # AIC 0.5 below: LR 2.5, below the boundary test's 2.71: the peak stays
+    v = peak_or_time_course({**nest, "newmark": nm(9.5)})
+    assert v["preferred"] == "peak"
+    v = peak_or_time_course({**nest, "arias": _fit(7.5)})  # arias 2.5 below: time course
+    assert v["preferred"] == "time course" and v["best_time_course"] == "arias"
     v = peak_or_time_course({**nest, "arias": _fit(float("nan")),
                              "newmark": _fit(float("nan")), "impulse": _fit(float("nan"))})
     assert v["preferred"] is None and "not compared" in v["verdict"]
+
+
+def test_selection_rule_prefers_the_simplest_that_no_richer_rejects():
+    """select_criterion: the inclination alone is preferred unless a pulse criterion beats
+    its AIC by more than 2; the peak over newmark and impulse unless their boundary LR
+    exceeds 2.71 (numbers made by hand: AIC = 2 n_par - 2 log L)."""
+    from labkit.model.criteria import BOUNDARY_LR_CRITICAL, select_criterion
+
+    assert BOUNDARY_LR_CRITICAL == pytest.approx(2.7055, abs=1e-4)  # chi2_1 at 0.90
+    base = {"angle": _fit(30.0), "peak": _fit(29.0), "newmark": nm3(30.0),
+            "impulse": nm3(31.0, "impulse"), "arias": _fit(29.5)}
+    s = select_criterion(base)  # nothing beats the angle by more than 2
+    assert s["preferred"] == "angle" and s["pulse_matters"] is False
+    assert "inclination alone" in s["verdict"]
+    s = select_criterion({**base, "peak": _fit(27.0)})  # peak 3 below the angle
+    assert s["preferred"] == "peak" and s["pulse_matters"] is True and s["tied"] == []
+    # newmark 1.5 AIC below the peak: log L = n_par - AIC / 2, so log L_peak = 2 - 27/2 =
+    # -11.5, log L_newmark = 3 - 25.5/2 = -9.75: LR = 2 x 1.75 = 3.5 > 2.71
+    s = select_criterion({**base, "peak": _fit(27.0), "newmark": nm3(25.5)})
+    assert s["preferred"] == "newmark"
+    # newmark 0.5 AIC below the peak: LR = 2 (3 - 13.25 + 11.5) = 2.5 < 2.71: the peak stays
+    s = select_criterion({**base, "peak": _fit(27.0), "newmark": nm3(26.5)})
+    assert s["preferred"] == "peak"
+    # arias and peak both survive, within 2: the lower AIC, the other named as tied
+    s = select_criterion({**base, "peak": _fit(27.0), "arias": _fit(26.0)})
+    assert s["preferred"] == "arias" and s["tied"] == ["peak"] and s["pulse_matters"] is True
+    # newmark rejects the peak (LR 3.5); arias, not nested, is 2 AIC above newmark only, but
+    # fits no better than the rejected peak: it falls with it
+    s = select_criterion({**base, "peak": _fit(27.0), "newmark": nm3(25.5), "arias": _fit(27.2)})
+    assert s["preferred"] == "newmark"
+    assert select_criterion({})["preferred"] is None
+
+
+def nm3(aic, name="newmark"):
+    return _fit(aic, 0.0, name=name)
 
 
 @pytest.mark.parametrize("family, expect, at_least", [

@@ -63,15 +63,20 @@ from scipy import optimize, special, stats
 from ..constants import STANDARD_GRAVITY_MPS2
 from .block import collapse_margin
 from .k_law import ONE_SIGMA
-from .k_shots import _quantile, shot_likelihood_k
+from .k_shots import K_TOP, k_interval, shot_likelihood_k
 
 __all__ = ["CRITERIA", "PulseFeatures", "CriterionFit", "newmark_displacement",
            "impulse_above", "arias_intensity", "pulse_features", "fit_criterion", "shot_slides",
            "compare_criteria", "peak_or_time_course", "TIME_COURSE", "LEVEL_FRACTIONS",
-           "AIC_INDISTINCT"]
+           "AIC_INDISTINCT", "PULSE_CRITERIA", "select_criterion", "SELECTION_RULE",
+           "BOUNDARY_LR_CRITICAL"]
 
-#: The criteria, in the order they are shown.
-CRITERIA = ("peak", "newmark", "impulse", "arias")
+#: The criteria, in the order they are shown: the inclination alone first, the null model
+#: every pulse criterion must beat.
+CRITERIA = ("angle", "peak", "newmark", "impulse", "arias")
+
+#: The criteria that read the pulse (all but the inclination alone).
+PULSE_CRITERIA = ("peak", "newmark", "impulse", "arias")
 
 #: Yield levels at which each shot's displacement and impulse are tabulated, as fractions
 #: of its alpha_peak: geometric from 1e-3 to 1 (96 points, 7.5 % apart; the inversion
@@ -83,7 +88,21 @@ LEVEL_FRACTIONS = np.geomspace(1e-3, 1.0, 96)
 AIC_INDISTINCT = 2.0
 
 #: Number of free parameters of each criterion (k or c, the threshold where it has one, s).
-N_PARAMS = {"peak": 2, "newmark": 3, "impulse": 3, "arias": 2}
+N_PARAMS = {"angle": 2, "peak": 2, "newmark": 3, "impulse": 3, "arias": 2}
+
+#: How much of the pulse each criterion reads, for the selection rule: the inclination alone
+#: 0, one number of the pulse with one coefficient (peak, arias) 1, a coefficient and a
+#: threshold on its time course (newmark, impulse) 2.
+COMPLEXITY = {"angle": 0, "peak": 1, "arias": 1, "newmark": 2, "impulse": 2}
+
+#: Pairs (richer, simpler) where the simpler is the richer at the edge of its parameter
+#: space: newmark and impulse with D_c, J_c -> 0 are the peak criterion.
+NESTED = {("newmark", "peak"), ("impulse", "peak")}
+
+#: 5 % critical value of the likelihood-ratio statistic for one parameter at the boundary of
+#: its range: the statistic's null distribution is 1/2 chi2_0 + 1/2 chi2_1 (Self & Liang 1987,
+#: J. Am. Stat. Assoc. 82, 605), so P(LR > c) = P(chi2_1 > c) / 2 = 0.05 at c = 2.71.
+BOUNDARY_LR_CRITICAL = float(stats.chi2.ppf(1 - 2 * 0.05, 1))
 
 #: Grid that finds newmark's and impulse's maximum: points in k, the threshold, s, theta_m.
 CRITERIA_GRID = (96, 32, 20, 7)
@@ -93,7 +112,7 @@ CRITERIA_GRID = (96, 32, 20, 7)
 #: shots leaves out the shots that no k <= 1 explains. Their search ends there (before: 4x
 #: the largest k at which a shot flips, and the maximum up to 10x that: k = 47.6 on a
 #: 3-grain layer, a slide fitted with 48 times the recorded pulse).
-K_MAX = 1.0
+K_MAX = K_TOP
 
 #: The threshold (D_c, J_c) is searched over nine decades below the largest any shot reaches
 #: at the top of k's range: at the bottom the criterion is the peak's (D_c -> 0).
@@ -485,6 +504,9 @@ class CriterionFit:
     k_low: float = float("nan")
     k_high: float = float("nan")
     k_high_assumed: bool = False  # k_high is K_MAX, the largest k assumed, not the shots'
+    #: 'two-sided', 'upper' (k < k_high), 'lower' (k > k_low), 'none' (peak and arias; the
+    #: profile's set of newmark and impulse says the same through k_low = 0 and k_high_assumed)
+    bound: str = ""
     k_unit: str = "-"
     threshold: float = float("nan")
     threshold_low: float = float("nan")
@@ -498,13 +520,91 @@ class CriterionFit:
     interval_method: str = ""
     theta_m_deg: float = float("nan")  # at the maximum (fitted where it is a nuisance)
     message: str = ""
+    s_deg: float = float("nan")  # the inclination alone: its scatter in inclination [deg]
 
     def to_dict(self) -> dict:
         return asdict(self)
 
 
-_UNITS = {"peak": ("-", ""), "newmark": ("-", "m"), "impulse": ("-", "m/s"),
+_UNITS = {"angle": ("", "deg"), "peak": ("-", ""), "newmark": ("-", "m"), "impulse": ("-", "m/s"),
           "arias": ("m^0.5 s^-1.5", "")}
+
+
+def _angle_nll(x, d, y):
+    """-log L of the inclination alone: P(collapse) = Phi((d + delta) / s), x = (delta [deg],
+    log s [deg]), d = theta - theta_m [deg] per shot."""
+    z = (d + x[0]) / math.exp(x[1])
+    return -float(np.where(y, special.log_ndtr(z), special.log_ndtr(-z)).sum())
+
+
+def _fit_angle(out: CriterionFit, th, y, theta_m_deg, ids, level) -> CriterionFit:
+    """The inclination alone, the null model: P(collapse) = Phi((theta - (theta_m - delta)) / s)
+    with delta [deg] (how far below theta_m the layer gives way) and s [deg] fitted by
+    maximum likelihood, theta_m each shot's own (scalar or per shot; a scalar theta_m's
+    error is absorbed by delta, so it is not a nuisance here); delta's interval the
+    likelihood-ratio set of the profile likelihood (s maximised), chi2_1 at the level."""
+    tm = np.broadcast_to(np.asarray(theta_m_deg, float), th.shape)
+    d = th - tm
+    span = float(np.ptp(d)) + 1.0
+    lims = (-float(d.max()) - span, -float(d.min()) + span)  # delta's search [deg]
+    ls_lims = (math.log(1e-6 * span), math.log(10.0 * span))
+    lo_b, hi_b = np.array([lims[0], ls_lims[0]]), np.array([lims[1], ls_lims[1]])
+
+    def nll(x):
+        return _angle_nll(np.clip(x, lo_b, hi_b), d, y)
+
+    # start: the threshold that misclassifies least (the midpoint of the best gap), s from
+    # the shots' spread
+    cand = -np.unique(d)
+    errs = [np.mean((d + c > 0) != y) for c in cand]
+    c0 = float(cand[int(np.argmin(errs))])
+    starts = [[c0, math.log(max(0.3 * float(np.std(d)), 1e-3))], [c0, math.log(0.05)]]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        best = None
+        for s0 in starts:
+            r = optimize.minimize(nll, s0, method="Nelder-Mead",
+                                  options={"xatol": 1e-10, "fatol": 1e-12, "maxiter": 20000})
+            r = optimize.minimize(nll, r.x, method="Nelder-Mead",
+                                  options={"xatol": 1e-10, "fatol": 1e-12, "maxiter": 20000})
+            if best is None or r.fun < best.fun:
+                best = r
+    xb = np.clip(best.x, lo_b, hi_b)
+    out.threshold, out.s_deg = float(xb[0]), math.exp(float(xb[1]))
+    out.loglik = -float(best.fun)
+    out.aic = 2.0 * out.n_params - 2.0 * out.loglik
+    out.theta_m_deg = float(np.mean(tm))
+    pred = d + out.threshold > 0
+    out.misclassified = [ids[i] for i in np.flatnonzero(pred != y)]
+    cut = 0.5 * stats.chi2.ppf(level, 1)
+    lo, hi = _profile_ends(nll, xb, float(best.fun), 0, lims, cut, step0=0.01 * span)
+    out.threshold_low = lims[0] if lo is None else lo
+    out.threshold_high = lims[1] if hi is None else hi
+    out.interval_method = ("likelihood-ratio set of the profile likelihood (s maximised), "
+                           "chi2_1 at the level; theta_m each shot's own, not a nuisance "
+                           "(delta absorbs a shift of a scalar theta_m)")
+    said = []
+    nc = int(y.sum())
+    if nc in (0, len(y)):
+        out.status = "separated"
+        said.append(f"every shot is a {'collapse' if nc else 'crater'}: delta is bounded on "
+                    "one side only")
+    elif not out.misclassified and (out.s_deg < 1e-3 * span or out.loglik > -1e-3):
+        out.status = "separated"
+        ok_c, ok_r = d[y], d[~y]
+        said.append(f"the inclination alone separates every shot: collapses at "
+                    f"{-ok_c.min():.3g} deg or less below theta_m, craters at "
+                    f"{-ok_r.max():.3g} deg or more (scatter -> 0: delta is where the search "
+                    "stopped; quote the interval)")
+    else:
+        out.status = "fit"
+        said.append(f"maximum likelihood: collapse within {out.threshold:.3g} deg of theta_m, "
+                    f"scatter {out.s_deg:.3g} deg")
+    if lo is None or hi is None:
+        said.append("delta's set reaches the end of its search (the shots' range of theta - "
+                    "theta_m, widened by its span)")
+    out.message = "; ".join(said)
+    return out
 
 
 def fit_criterion(name: str, features, theta_deg, collapse, theta_m_deg,
@@ -553,6 +653,8 @@ def fit_criterion(name: str, features, theta_deg, collapse, theta_m_deg,
     if n < 3:
         out.message = f"{n} shots: at least 3 are needed"
         return out
+    if name == "angle":
+        return _fit_angle(out, th, y, theta_m_deg, ids, level)
     peak, arias, nm, imp, alpha = _stack(features)
     tm = np.broadcast_to(np.asarray(theta_m_deg, float), th.shape).astype(float)
     per_shot = np.ndim(theta_m_deg) > 0
@@ -563,11 +665,9 @@ def fit_criterion(name: str, features, theta_deg, collapse, theta_m_deg,
     sign = np.where(y, 1.0, -1.0)
     has_p = npar == 3
     meas = np.sqrt(arias) if name == "arias" else alpha if name == "peak" else peak
-    pos = (m0 > 0) & (meas > 0)
-    flip = m0[pos] / meas[pos]
-    k_top = 4.0 * float(flip.max()) if flip.size else 1.0
-    if has_p:  # newmark and impulse: k at most K_MAX, the search and the maximum alike
-        k_top = K_MAX
+    k_top = K_MAX  # newmark and impulse: k at most K_MAX, the search and the maximum alike
+    if name == "arias" and (meas > 0).any():  # c's top (see below)
+        k_top = K_MAX * float(np.max(alpha[meas > 0] / meas[meas > 0]))
     s_max = max(float(np.max(np.abs(m0))), 1e-6)
     if has_p:  # the largest threshold any shot reaches at k_top, at the lowest level
         tab = nm if name == "newmark" else imp
@@ -601,19 +701,26 @@ def fit_criterion(name: str, features, theta_deg, collapse, theta_m_deg,
                     logl[ik, ip, :, it] = special.log_ndtr(z).sum(-1)
         return kk, pp, sg, logl
 
-    p_lo_q, p_hi_q = 0.5 - level / 2, 0.5 + level / 2
     profiled = False
     if not has_p:
         # Y* = k x (alpha_peak or sqrt(I_a)): k from the shots' own integrated likelihood
-        # (shot_likelihood_k: s and theta_m integrated out, k uniform on (0, k_top]), the
-        # same computation, so the peak row's interval is k from the shots'
+        # (shot_likelihood_k: s and theta_m integrated out, k uniform on (0, k_top], one-
+        # sided where the shots allow an end), the same computation, so the peak row's
+        # interval is k from the shots'. Arias' c has no bound of its own: its top is the c
+        # at which some shot's c sqrt(I_a) reaches K_TOP x its alpha_peak.
+        c_top = K_TOP
+        if name == "arias":
+            ok_m = meas > 0
+            c_top = K_TOP * float(np.max(alpha[ok_m] / meas[ok_m])) if ok_m.any() else K_TOP
         post = shot_likelihood_k(meas, th, y, theta_m_deg, g,
-                                 theta_m_err_deg if use_err else None)
-        out.k_low, out.k_high = (_quantile(post["k"], post["weight"], q)
-                                 for q in (p_lo_q, p_hi_q))
-        out.interval_method = ("likelihood integrated over s and theta_m, k uniform on "
-                               f"(0, {post['k_max']:.3g}]")
-        x0 = [math.log(float(post["k"][int(np.argmax(post["profile_loglike"]))])),
+                                 theta_m_err_deg if use_err else None, k_top=c_top)
+        iv = k_interval(post, level)
+        out.k_low, out.k_high, out.bound = iv["k_low"], iv["k_high"], iv["bound"]
+        out.interval_method = ("likelihood integrated over s and theta_m, "
+                               + iv["prior"].replace("k ", "c " if name == "arias" else "k ")
+                               + ("" if iv["bound"] == "two-sided" else
+                                  f", one-sided ({iv['bound']} bound)"))
+        x0 = [math.log(float(post["k_profile"][int(np.argmax(post["profile_loglike"]))])),
               math.log(float(post["s"][int(np.argmax(post["s_weight"]))]))]
     else:
         # k and the threshold trade off (at yields far below the peak the block's slide
@@ -635,7 +742,7 @@ def fit_criterion(name: str, features, theta_deg, collapse, theta_m_deg,
 
     # maximum likelihood from the grid's best point; theta_m (scalar, with an error) a
     # nuisance parameter constrained by its Gaussian term, as in k from the shots
-    bounds = [(math.log(k_top * 1e-6), math.log(k_top * (1 if has_p else 10))),
+    bounds = [(math.log(k_top * 1e-9), math.log(k_top * (1 if has_p else 10))),
               (math.log(s_max * 1e-9), math.log(s_max * 10))]
     if has_p:
         bounds.append((math.log(p_lo * 1e-3), math.log(p_top * 10)))
@@ -752,17 +859,14 @@ def peak_or_time_course(fits: dict) -> dict:
     """The question the paper's block model poses, one level above which criterion: does the
     pulse's peak decide the outcome, or its time course?
 
-    ``delta_aic`` is the peak's AIC minus the lowest of the time-course criteria'. The time
-    course is preferred when that is above :data:`AIC_INDISTINCT`. The peak is preferred
-    when every time-course criterion is either more than :data:`AIC_INDISTINCT` above it or
-    nests it and does not lower the AIC: newmark and impulse with D_c -> 0 (J_c -> 0) are the
-    peak criterion with one more parameter, so their AIC can never lie more than 2 above the
-    peak's, and where it is not below the peak's their threshold buys nothing (their
-    likelihood gains less than the one parameter it costs). Otherwise the shots cannot tell.
-    Under the peak criterion a nested criterion still lowers the AIC by chance, where twice
-    its log-likelihood gain exceeds 2: with the gain's distribution at the boundary
-    (1/2 chi2_0 + 1/2 chi2_1; Self & Liang 1987, J. Am. Stat. Assoc. 82, 605) in 7.9 % of
-    campaigns for each, the floor of 'cannot tell' on such campaigns.
+    The rule of :func:`select_criterion` on the peak and the time-course criteria: newmark
+    and impulse nest the peak (D_c, J_c -> 0) and reject it by the boundary likelihood-ratio
+    test (LR > :data:`BOUNDARY_LR_CRITICAL`: under the peak, in 5 % of campaigns for each);
+    arias, not nested, by an AIC more than :data:`AIC_INDISTINCT` lower. The time course is
+    preferred where one rejects the peak; the peak where none does and arias' AIC is more
+    than :data:`AIC_INDISTINCT` above it (a nested criterion that does not reject the peak
+    buys nothing with its threshold); otherwise the shots cannot tell. ``delta_aic`` is the
+    peak's AIC minus the lowest of the time-course criteria'.
 
     Parameters
     ----------
@@ -777,46 +881,138 @@ def peak_or_time_course(fits: dict) -> dict:
                 "verdict": "not compared: the peak or every time-course criterion unfitted"}
     best = min(tc, key=lambda c: ok[c]["aic"])
     d = ok["peak"]["aic"] - ok[best]["aic"]
-    tol = AIC_INDISTINCT + 1e-3
+    tests = {c: _rejects(c, ok[c], "peak", ok["peak"]) for c in tc}
 
-    def reduces_to_peak(c):  # nests the peak, and its extra parameter buys no AIC
-        return c in ("newmark", "impulse") and ok[c]["aic"] >= ok["peak"]["aic"] - 1e-6
+    def said_of(c):
+        t = tests[c]
+        return (f"{c} LR {t['statistic']:.2f}" if t["test"] != "AIC"
+                else f"{c} AIC {-t['statistic']:+.1f}")
 
-    if d > tol:
+    rej = [c for c in tc if tests[c]["rejects"]]
+    if rej:
         pref = "time course"
-        said = (f"the pulse's time course is preferred over its peak: {best}'s AIC is "
-                f"{d:.1f} below the peak's")
-    elif all(ok[c]["aic"] - ok["peak"]["aic"] > tol or reduces_to_peak(c) for c in tc):
+        said = ("the pulse's time course is preferred over its peak: "
+                + ", ".join(said_of(c) for c in rej) + " against the peak ("
+                + f"LR critical {BOUNDARY_LR_CRITICAL:.2f}, AIC {AIC_INDISTINCT:g})")
+    elif all(tests[c]["test"] != "AIC" or -tests[c]["statistic"] > AIC_INDISTINCT + 1e-3
+             for c in tc):
         pref = "peak"
-        nest = [c for c in tc if reduces_to_peak(c)]
-        said = ("the peak is preferred over the pulse's time course: AIC "
-                + ", ".join(f"{c} +{ok[c]['aic'] - ok['peak']['aic']:.1f}" for c in tc)
-                + (f" ({' and '.join(nest)} nest the peak and gain less than their threshold "
-                   "costs)" if nest else ""))
+        said = ("the peak is preferred over the pulse's time course: "
+                + ", ".join(said_of(c) for c in tc)
+                + f" (none rejects it: LR critical {BOUNDARY_LR_CRITICAL:.2f}, AIC "
+                f"{AIC_INDISTINCT:g})")
     else:
         pref = None
-        where = (f"is {d:.1f} below the peak's, within {AIC_INDISTINCT:g}" if d > 0.05 else
-                 "equals the peak's (within 0.05)" if d >= -0.05 else
-                 f"is {-d:.1f} above the peak's, within {AIC_INDISTINCT:g}")
-        said = (f"the shots cannot tell the peak from the pulse's time course: {best}'s AIC "
-                f"{where}")
+        close = [c for c in tc if tests[c]["test"] == "AIC"]
+        said = ("the shots cannot tell the peak from the pulse's time course: "
+                + ", ".join(f"{c}'s AIC {-tests[c]['statistic']:+.1f} from the peak's, within "
+                            f"{AIC_INDISTINCT:g}" for c in close))
     return {"preferred": pref, "delta_aic": float(d), "best_time_course": best,
             "verdict": said}
+
+
+def _rejects(rname: str, richer: dict, sname: str, simpler: dict) -> dict:
+    """Whether criterion ``rname`` (its fit ``richer``: ``loglik``, ``aic``) rejects
+    ``sname``: the boundary likelihood-ratio test where ``sname`` is ``rname`` at the edge of
+    its parameter space (:data:`NESTED`: LR = 2 (log L_richer - log L_simpler) >
+    :data:`BOUNDARY_LR_CRITICAL`), else AIC (lower by more than :data:`AIC_INDISTINCT`)."""
+    pair = (rname, sname)
+    if pair in NESTED:
+        lr = max(2.0 * (richer["loglik"] - simpler["loglik"]), 0.0)
+        return {"richer": pair[0], "simpler": pair[1], "test": "boundary LR",
+                "statistic": lr, "critical": BOUNDARY_LR_CRITICAL,
+                "rejects": bool(lr > BOUNDARY_LR_CRITICAL)}
+    d = simpler["aic"] - richer["aic"]
+    return {"richer": pair[0], "simpler": pair[1], "test": "AIC", "statistic": d,
+            "critical": AIC_INDISTINCT, "rejects": bool(d > AIC_INDISTINCT + 1e-3)}
+
+
+#: The selection rule in words (on the page and in the criteria guide).
+SELECTION_RULE = (
+    "the preferred criterion is the simplest one that no richer one rejects. Simplest first: "
+    "the inclination alone (angle), then one number of the pulse (peak, arias), then its time "
+    "course with a threshold (newmark, impulse). A richer criterion that nests a simpler one "
+    "(newmark and impulse with D_c, J_c -> 0 are the peak) rejects it by the boundary "
+    "likelihood-ratio test (2 x the log-likelihood gain above 2.71, the 5 % point of "
+    "1/2 chi2_0 + 1/2 chi2_1; Self & Liang 1987); any other richer criterion rejects it by "
+    "an AIC more than 2 lower (Burnham & Anderson 2002); a criterion whose AIC is no lower than "
+    "that of an equally simple one so rejected falls with it. Among the equally simple criteria "
+    "that survive, the lowest AIC; those within 2 of it are named as not told apart.")
+
+
+def select_criterion(fits: dict) -> dict:
+    """:data:`SELECTION_RULE` applied to fitted criteria (name -> CriterionFit or its dict).
+
+    Returns
+    -------
+    dict
+        ``preferred`` (a name, or None where none was fitted), ``tied`` (equally simple
+        survivors within :data:`AIC_INDISTINCT` of it), ``tests`` (every richer-simpler pair:
+        :func:`_rejects`), ``pulse_matters`` (False where the inclination alone is preferred,
+        None where it was not fitted), ``verdict`` (words).
+    """
+    f = {c: (v if isinstance(v, dict) else v.to_dict()) for c, v in fits.items()}
+    ok = {c: v for c, v in f.items() if np.isfinite(v.get("aic", np.nan))}
+    if not ok:
+        return {"preferred": None, "tied": [], "tests": [], "pulse_matters": None,
+                "verdict": "no criterion could be fitted", "rule": SELECTION_RULE}
+    tests = [_rejects(r, ok[r], s, ok[s]) for s in ok for r in ok
+             if COMPLEXITY[r] > COMPLEXITY[s]]
+    rejected = {t["simpler"] for t in tests if t["rejects"]}
+    # a criterion that fits no better (AIC) than an equally simple one a richer criterion
+    # rejects falls with it (arias ranks the shots as the peak does at one pulse shape: the
+    # nested test rejects the peak where AIC alone would keep arias)
+    rejected |= {c for c in ok for r in rejected if COMPLEXITY[c] == COMPLEXITY[r]
+                 and ok[c]["aic"] >= ok[r]["aic"] - 1e-9}
+    pref, tied = None, []
+    for level in sorted({COMPLEXITY[c] for c in ok}):
+        alive = [c for c in ok if COMPLEXITY[c] == level and c not in rejected]
+        if alive:
+            pref = min(alive, key=lambda c: ok[c]["aic"])
+            tied = [c for c in alive if c != pref
+                    and ok[c]["aic"] - ok[pref]["aic"] <= AIC_INDISTINCT + 1e-3]
+            break
+    if pref is None:  # every level rejected by a richer one: the richest's lowest AIC
+        pref = min(ok, key=lambda c: (-COMPLEXITY[c], ok[c]["aic"]))
+    by = {t["richer"]: t for t in tests if t["simpler"] == pref}
+
+    def against(c):
+        t = by[c]
+        return (f"{c} LR {t['statistic']:.2f} <= {t['critical']:.2f}" if t["test"] != "AIC"
+                else f"{c} AIC {-t['statistic']:+.1f}")
+
+    if pref == "angle":
+        said = ("the outcomes are explained by the inclination alone: no pulse criterion beats "
+                "it (" + ", ".join(against(c) for c in by) + ")")
+    else:
+        beat = [t for t in tests if t["simpler"] == "angle" and t["richer"] == pref]
+        why = (f"it beats the inclination alone (AIC {-beat[0]['statistic']:+.1f})"
+               if beat else "the inclination alone was not fitted")
+        richer = [c for c in by]
+        said = (f"{pref} is preferred: {why}"
+                + (f"; no richer criterion rejects it ({', '.join(against(c) for c in richer)})"
+                   if richer else ""))
+    if tied:
+        said += f"; {', '.join(tied)} within {AIC_INDISTINCT:g} of its AIC (not told apart)"
+    pm = None if "angle" not in ok else pref != "angle"
+    return {"preferred": pref, "tied": tied, "tests": tests, "pulse_matters": pm,
+            "verdict": said, "rule": SELECTION_RULE}
 
 
 def compare_criteria(features, theta_deg, collapse, theta_m_deg,
                      g: float = STANDARD_GRAVITY_MPS2, theta_m_err_deg: float | None = None,
                      run_ids=None, level: float = ONE_SIGMA, criteria=CRITERIA) -> dict:
-    """Fit every criterion and say which the shots prefer.
+    """Fit every criterion and say which the shots prefer (:func:`select_criterion`).
 
     Returns
     -------
     dict
         ``{"criteria": {name: CriterionFit.to_dict()}, "preferred": name, "delta_aic": {name:
-        AIC - min AIC}, "distinguishable": bool, "verdict": str, "durations_s": [min, max],
-        "peak_or_time_course": {...}}``; ``distinguishable`` is False when the runner-up's AIC
-        lies within :data:`AIC_INDISTINCT` of the best's; ``peak_or_time_course``:
-        :func:`peak_or_time_course`.
+        AIC - min AIC}, "distinguishable": bool, "verdict": str, "selection": {...},
+        "durations_s": [min, max], "peak_or_time_course": {...}}``; ``preferred`` by
+        :data:`SELECTION_RULE`; ``distinguishable`` is False when another criterion is not
+        told apart from the preferred one (equally simple and within
+        :data:`AIC_INDISTINCT`); ``peak_or_time_course``: :func:`peak_or_time_course`.
     """
     features = list(features)
     fits = {c: fit_criterion(c, features, theta_deg, collapse, theta_m_deg, g,
@@ -827,20 +1023,14 @@ def compare_criteria(features, theta_deg, collapse, theta_m_deg,
     durs = [f.duration_s for f in features if f.duration_s > 0]
     out["durations_s"] = [min(durs), max(durs)] if durs else [float("nan")] * 2
     out["peak_or_time_course"] = peak_or_time_course(fits)
+    sel = select_criterion(fits)
+    out["selection"] = sel
     if not ok:
         out["verdict"] = "no criterion could be fitted"
         return out
-    best = min(ok, key=lambda c: ok[c].aic)
-    out["preferred"] = best
-    out["delta_aic"] = {c: f.aic - ok[best].aic for c, f in ok.items()}
-    rivals = sorted(d for c, d in out["delta_aic"].items() if c != best)
-    out["distinguishable"] = bool(rivals) and rivals[0] > AIC_INDISTINCT + 1e-3
-    if out["distinguishable"]:
-        out["verdict"] = (f"{best} is preferred: the next criterion's AIC is {rivals[0]:.1f} "
-                          "higher")
-    else:
-        close = [c for c, d in out["delta_aic"].items() if d <= AIC_INDISTINCT + 1e-3]
-        out["verdict"] = ("the shots cannot tell the criteria apart: "
-                          f"{', '.join(close)} lie within {AIC_INDISTINCT:g} of the lowest AIC "
-                          f"({best})")
+    low = min(f.aic for f in ok.values())
+    out["preferred"] = sel["preferred"]
+    out["delta_aic"] = {c: f.aic - low for c, f in ok.items()}
+    out["distinguishable"] = not sel["tied"]
+    out["verdict"] = sel["verdict"]
     return out

@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 
 import lmfit
 import numpy as np
-from scipy import special
+from scipy import special, stats
 
 from ..constants import STANDARD_GRAVITY_MPS2
 from .block import collapse_margin, predicts_collapse
@@ -26,11 +26,15 @@ class ShotFit:
     P(collapse) = Phi((k alpha_peak - m(theta)) / s), m = g (cos theta - sin theta / tan theta_m),
     s [m/s2] the shot-to-shot scatter of the collapse threshold in effective acceleration.
 
-    ``k_low``..``k_high`` is the central ``level`` interval of k from the likelihood integrated
-    over s and theta_m (:func:`shot_likelihood_k`), in every status; ``k`` is the maximum-
-    likelihood value only where there is one (status 'fit'), NaN where the shots only bound k.
-    ``k95`` is the 95 % interval (central; one-sided, from 0 or to infinity, in status
-    'one_class').
+    ``k_low``..``k_high`` is the ``level`` interval of k from the likelihood integrated over s
+    and theta_m (:func:`shot_likelihood_k`) under the prior ``prior`` (:data:`K_TOP`), in every
+    status: central where the shots bound k on both sides (``bound`` 'two-sided'), "k <
+    k_high" with ``k_low`` = 0 where they allow k -> 0 (``bound`` 'upper': the outcomes are
+    explained by the inclination alone within the level), "k > k_low" with ``k_high`` = inf
+    where they allow the prior's top (``bound`` 'lower'). ``k`` is the maximum-likelihood value
+    only where there is one (status 'fit'), NaN where the shots only bound k. ``k95``: the 95 %
+    interval by the same rule. ``prior_sensitivity``: the interval under other priors
+    (:func:`k_prior_sensitivity`).
     """
 
     status: str  # 'fit', 'separated', 'one_class', 'too_few'
@@ -54,12 +58,21 @@ class ShotFit:
     level: float = ONE_SIGMA
     k95: tuple = (float("nan"), float("nan"))
     interval_method: str = ""
+    bound: str = ""  # 'two-sided', 'upper' (k < k_high), 'lower' (k > k_low), 'none'
+    prior: str = ""
+    #: {"default": ..., "alternatives": [...], "largest_shift": ...}: k_prior_sensitivity
+    prior_sensitivity: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         d = asdict(self)
         d["k_separating"] = list(self.k_separating)
         d["k95"] = list(self.k95)
         return d
+
+    @property
+    def ml_outside_interval(self) -> bool:
+        """True where the maximum-likelihood k lies outside its own interval."""
+        return self.status == "fit" and not self.k_low <= self.k <= self.k_high
 
     @property
     def interval_over_theta_m(self) -> bool:
@@ -90,10 +103,31 @@ def _separating_interval(alpha, margin, collapse):
     return lo, hi
 
 
-#: Grid of the integrated likelihood: points in k, in s and in theta_m (second, fine pass;
-#: the first, coarse pass over the whole prior range finds where the mass is).
+#: The prior on k: uniform on (0, K_TOP]. k is the fraction of the sensor's acceleration the
+#: layer takes (paper, Eq. definition_of_k: an attenuation, at most 1; the shots that no
+#: k <= 1 explains are left out of the fit, and the time-course criteria search k up to the
+#: same value). Uniform, not log-uniform: where the shots allow k -> 0 (the outcomes
+#: explained by the inclination alone) a log-uniform prior has no lower end that the data
+#: choose, and the bound it gives moves with whatever end is picked; a uniform prior is
+#: proper down to 0, so such shots give an upper bound that no cut-off sets
+#: (:func:`k_prior_sensitivity` measures how much the choice moves the interval).
+K_TOP = 1.0
+
+#: Grid of the integrated likelihood: points in k, in s and in theta_m of the fine pass (over
+#: the range that holds the mass); the coarse pass spans k from where the likelihood is flat
+#: (:data:`FLAT_FRACTION`) to twice the prior's top, 8 points a decade in k.
 SHOT_GRID = (160, 24, 11)
-_COARSE_GRID = (48, 16, 7)
+_COARSE_PER_DECADE = 8
+_COARSE_ST = (16, 7)
+
+#: Below k_flat the likelihood no longer changes with k: every shot's k alpha_peak is below
+#: this fraction of the smallest scatter on the grid and of the smallest margin a shot must
+#: overcome (k -> 0 is the inclination alone; the integral from 0 to k_flat is the flat
+#: likelihood times its length).
+FLAT_FRACTION = 1e-3
+
+#: The scatter's grid spans four decades below its prior's top s_max [m/s2].
+S_DECADES = 4
 
 
 def _loglike_grid(a, sign, m, k, sg):
@@ -102,10 +136,35 @@ def _loglike_grid(a, sign, m, k, sg):
     return special.log_ndtr(z * sign).sum(-1)  # (K, S, T)
 
 
+def _cell_widths(x):
+    """Widths of the cells around the sorted points x (edges at the midpoints, the ends
+    half a neighbouring step out), and the edges."""
+    e = np.concatenate([[x[0] - (x[1] - x[0]) / 2], (x[1:] + x[:-1]) / 2,
+                        [x[-1] + (x[-1] - x[-2]) / 2]])
+    e[0] = max(e[0], 0.0)
+    return np.diff(e), e
+
+
+def _s_log_weights(sg, s_prior):
+    """log of each s grid point's quadrature weight under the prior ('uniform' on
+    (0, s_max], or 'log-uniform' on the grid's range), normalised to sum to 1."""
+    ls = np.log(sg)
+    dls = np.gradient(ls)
+    w = sg * dls if s_prior == "uniform" else dls
+    return np.log(w / w.sum())
+
+
+def _marginal(logl, log_ws, log_wt):
+    """log of the likelihood integrated over s and theta_m at each k (logsumexp)."""
+    t = logl + log_ws[None, :, None] + log_wt[None, None, :]
+    top = t.max(axis=(1, 2))
+    return top + np.log(np.exp(t - top[:, None, None]).sum(axis=(1, 2)))
+
+
 def shot_likelihood_k(alpha_peak_mps2, theta_deg, collapse, theta_m_deg,
                       g: float = STANDARD_GRAVITY_MPS2, theta_m_err_deg: float | None = None,
-                      grid: tuple = SHOT_GRID) -> dict:
-    """The likelihood of k with s and theta_m integrated out, on a grid.
+                      grid: tuple = SHOT_GRID, k_top: float = K_TOP) -> dict:
+    """The likelihood of k with s and theta_m integrated out, on a grid that the data set.
 
     L(k) = int int L(k, s, theta_m) pi(s) pi(theta_m) ds dtheta_m, with
 
@@ -115,69 +174,215 @@ def shot_likelihood_k(alpha_peak_mps2, theta_deg, collapse, theta_m_deg,
       weighed by how little of (0, s_max] it occupies instead of being taken as the answer);
     - pi(theta_m) normal about ``theta_m_deg`` with its standard error (theta_m exact when no
       error is given, or when theta_m is given per shot);
-    - k uniform on (0, k_max], k_max = 4 x the largest k at which a shot flips.
+    - k: the grid runs from k_flat, below which L(k) no longer changes (:data:`FLAT_FRACTION`:
+      the inclination alone), to 2 ``k_top``, whatever the shots; the prior is applied after
+      (:func:`k_posterior`: uniform on (0, ``k_top``] unless another is asked for).
 
-    Integrating rather than maximising over s is what makes the interval cover: on
-    campaigns from an independent generator the profile-likelihood interval (s maximised)
-    held the true k in only 25-73 % of them, this one in 63-82 % against the nominal 68 %
-    (tests/test_coverage.py, benchmarks/shot_coverage.py).
+    Integrating rather than maximising over s is what makes the interval cover
+    (tests/test_coverage.py, tests/test_k_interval.py, benchmarks/shot_coverage.py).
 
-    Two passes: a coarse grid over three decades of k below k_max finds the range that holds
-    all but 1e-6 of the mass, a fine grid (``grid``: points in k, s, theta_m) integrates it.
+    Two passes: a coarse grid over the whole range (:data:`_COARSE_PER_DECADE` points a
+    decade) finds where the mass under the uniform prior lies, a fine grid (``grid``: points
+    in k, s, theta_m) integrates that range and the maximum of the profile likelihood; the
+    marginal likelihood of both passes is kept on one merged grid in k.
 
     Returns
     -------
     dict
-        ``k`` (grid [-]), ``weight`` (posterior mass per grid point, sums to 1), ``s``
-        (grid [m/s2]), ``s_weight``, ``loglike_max`` (the largest log-likelihood on the grid),
-        ``s_max``, ``k_max``, ``profile_loglike`` (log L maximised over s and theta_m at each
-        k, with theta_m's Gaussian term: the profile likelihood, for comparison).
+        ``k`` (merged grid [-]), ``loglike_k`` (log L(k), s and theta_m integrated out, its
+        maximum 0), ``loglike_k_logs`` (the same with s log-uniform on its grid, for the
+        prior's sensitivity), ``weight`` (posterior mass per grid point under the uniform
+        prior on (0, k_top], sums to 1), ``s`` (fine grid [m/s2]), ``s_weight``,
+        ``loglike_max`` (the largest log-likelihood on the fine grid), ``s_max``, ``k_top``,
+        ``k_flat``, ``flat_ratio`` (L(k -> 0) / max L), ``top_ratio`` (L(k_top) / max L),
+        ``profile_loglike`` (log L maximised over s and theta_m at each fine-grid k, with
+        theta_m's Gaussian term), ``k_profile`` (the fine grid).
     """
     a = np.asarray(alpha_peak_mps2, float)
     th = np.asarray(theta_deg, float)
     y = np.asarray(collapse, bool)
+    if not (k_top > 0 and math.isfinite(k_top)):
+        raise ValueError(f"k_top: expected a finite value > 0, got {k_top!r}")
     sign = np.where(y, 1.0, -1.0)
     tm_arr = np.broadcast_to(np.asarray(theta_m_deg, float), a.shape)
     per_shot = np.ndim(theta_m_deg) > 0
     use_err = (not per_shot and theta_m_err_deg is not None and np.isfinite(theta_m_err_deg)
                and theta_m_err_deg > 0)
     m_exact = collapse_margin(th, tm_arr, g)
-    pos = m_exact > 0
-    flip = m_exact[pos] / a[pos]
-    k_max = 4.0 * float(flip.max()) if flip.size else 1.0
     s_max = max(float(np.max(np.abs(m_exact))), 1e-6)
+    s_lo = s_max * 10.0 ** -S_DECADES
+    pos = (m_exact > 0) & (a > 0)
+    flip_min = float(np.min(m_exact[pos] / a[pos])) if pos.any() else k_top
+    a_max = max(float(np.max(np.abs(a))), 1e-300)
+    k_flat = FLAT_FRACTION * min(s_lo / a_max, flip_min, k_top)
 
     def margins(nt):
         if not use_err:
-            return m_exact[:, None], np.ones(1)
+            return m_exact[:, None], np.zeros(1)
         offs = np.linspace(-3.5, 3.5, nt) * theta_m_err_deg
+        lw = -0.5 * (offs / theta_m_err_deg) ** 2
         return (collapse_margin(th[:, None], float(theta_m_deg) + offs[None, :], g),
-                np.exp(-0.5 * (offs / theta_m_err_deg) ** 2))
+                lw - np.log(np.exp(lw).sum()))
 
-    def mass(lk_lo, lk_hi, nk, ns, nt):
-        lk = np.linspace(lk_lo, lk_hi, nk)
-        ls = np.linspace(math.log(s_max * 1e-4), math.log(s_max), ns)
-        k, sg = np.exp(lk), np.exp(ls)
-        m, prior_t = margins(nt)
+    def evaluate(k, ns, nt):
+        sg = np.geomspace(s_lo, s_max, ns)
+        m, log_wt = margins(nt)
         logl = _loglike_grid(a, sign, m, k, sg)
-        top = float(logl.max())
-        # log grids weighted to uniform priors in k and s (x d(log x) = dx)
-        joint = np.exp(logl - top) * prior_t[None, None, :] * (k[:, None, None]
-                                                               * sg[None, :, None])
-        prof = (logl + np.log(prior_t)[None, None, :]).max(axis=(1, 2))
-        return k, sg, joint, top, prof
+        lk = _marginal(logl, _s_log_weights(sg, "uniform"), log_wt)
+        lk_logs = _marginal(logl, _s_log_weights(sg, "log-uniform"), log_wt)
+        return sg, logl, log_wt, lk, lk_logs
 
-    lo0, hi0 = math.log(k_max * 1e-3), math.log(k_max)
-    k, _, joint, _, _ = mass(lo0, hi0, *_COARSE_GRID)
-    wk = joint.sum(axis=(1, 2))
-    c = np.cumsum(wk) / wk.sum()
-    i0 = max(int(np.searchsorted(c, 1e-6)) - 1, 0)
-    i1 = min(int(np.searchsorted(c, 1 - 1e-6)) + 1, len(k) - 1)
-    k, sg, joint, top, prof = mass(math.log(k[i0]), math.log(k[i1]), *grid)
-    wk = joint.sum(axis=(1, 2))
-    ws = joint.sum(axis=(0, 2))
-    return {"k": k, "weight": wk / wk.sum(), "s": sg, "s_weight": ws / ws.sum(),
-            "loglike_max": top, "s_max": s_max, "k_max": k_max, "profile_loglike": prof}
+    decades = math.log10(2.0 * k_top / k_flat)
+    kc = np.geomspace(k_flat, 2.0 * k_top, max(int(math.ceil(decades * _COARSE_PER_DECADE)), 16))
+    _, _, _, lkc, lkc_s = evaluate(kc, *_COARSE_ST)
+    # where the mass lies under the uniform prior (the coarse cells' widths)
+    inside = kc <= k_top
+    wc, _ = _cell_widths(kc)
+    mc = np.where(inside, np.exp(lkc - lkc.max()) * wc, 0.0)
+    cum = np.cumsum(mc) / mc.sum()
+    i0 = max(int(np.searchsorted(cum, 1e-7)) - 1, 0)
+    i1 = min(int(np.searchsorted(cum, 1 - 1e-7)) + 1, len(kc) - 1)
+    lo, hi = kc[i0], kc[i1]
+    # ... and the profile likelihood's maximum with a margin, wherever the mass is
+    j = int(np.argmax(lkc))
+    lo, hi = min(lo, kc[max(j - 2, 0)]), max(hi, kc[min(j + 2, len(kc) - 1)])
+    nk, ns, nt = grid
+    kf = np.geomspace(lo, hi, nk)
+    sg, logl, log_wt, lkf, lkf_s = evaluate(kf, ns, nt)
+    # the two passes' marginal likelihoods agree to the quadrature's accuracy; one merged grid
+    keep = (kc < lo * (1 - 1e-12)) | (kc > hi * (1 + 1e-12))
+    k = np.concatenate([kc[keep], kf])
+    lk = np.concatenate([lkc[keep], lkf])
+    lk_s = np.concatenate([lkc_s[keep], lkf_s])
+    order = np.argsort(k)
+    k, lk, lk_s = k[order], lk[order], lk_s[order]
+    top_l = float(lk.max())
+    lk, lk_s = lk - top_l, lk_s - float(lk_s.max())
+    prof = (logl + log_wt[None, None, :]).max(axis=(1, 2))
+    joint = np.exp(logl - float(logl.max()) + log_wt[None, None, :])
+    ws = (joint * kf[:, None, None] * np.exp(_s_log_weights(sg, "uniform"))[None, :, None]
+          ).sum(axis=(0, 2))
+    out = {"k": k, "loglike_k": lk, "loglike_k_logs": lk_s, "s": sg,
+           "s_weight": ws / ws.sum(), "loglike_max": float(logl.max()), "s_max": s_max,
+           "k_top": float(k_top), "k_flat": float(k_flat),
+           "flat_ratio": float(np.exp(lk[0])), "top_ratio": float(np.exp(np.interp(
+               k_top, k, lk))), "profile_loglike": prof, "k_profile": kf}
+    out["weight"] = k_posterior(out)["mass"]
+    return out
+
+
+def k_posterior(post: dict, prior: str = "uniform", k_lo: float | None = None,
+                k_hi: float | None = None, s_prior: str = "uniform") -> dict:
+    """The posterior of k on :func:`shot_likelihood_k`'s grid under a prior on k.
+
+    ``prior`` 'uniform' on (0, ``k_hi``] (default the grid's ``k_top``) or 'log-uniform' on
+    [``k_lo``, ``k_hi``]; ``s_prior`` 'uniform' (on (0, s_max]) or 'log-uniform'. Returns
+    ``mass`` (per grid point, sums to 1; the segment below the grid, where L is flat, is
+    added to the first point's cell), ``edges`` (the cells' edges in k) and ``words``."""
+    k = post["k"]
+    lk = post["loglike_k"] if s_prior == "uniform" else post["loglike_k_logs"]
+    hi = post["k_top"] if k_hi is None else float(k_hi)
+    _, e = _cell_widths(k)
+    e[0] = 0.0  # the first cell reaches down to k = 0: L is flat below k_flat
+    like = np.exp(lk)
+    if prior == "uniform":  # the cells cut at the prior's top
+        w = np.clip(np.minimum(e[1:], hi) - e[:-1], 0.0, None)
+        mass = like * w
+        words = f"k uniform on (0, {hi:g}]"
+    elif prior == "log-uniform":
+        lo = float(k_lo)
+        a, b = np.maximum(e[:-1], lo), np.minimum(e[1:], hi)
+        mass = like * np.log(np.where(b > a, b / a, 1.0))
+        words = f"k log-uniform on [{lo:g}, {hi:g}]"
+    else:
+        raise ValueError(f"prior: expected 'uniform' or 'log-uniform', got {prior!r}")
+    if s_prior != "uniform":
+        words += ", s log-uniform"
+    tot = mass.sum()
+    return {"mass": mass / tot, "edges": e, "words": words}
+
+
+def _edge_quantile(edges, mass, p):
+    """Quantile p of the distribution with ``mass`` in the cells between ``edges`` (linear in
+    k within a cell)."""
+    c = np.concatenate([[0.0], np.cumsum(mass)])
+    c /= c[-1]
+    return float(np.interp(p, c, edges))
+
+
+def k_interval(post: dict, level: float = ONE_SIGMA, **prior) -> dict:
+    """The interval of k at ``level`` from :func:`shot_likelihood_k`'s grid, one-sided where the
+    data bound k from one side only.
+
+    k is bounded below by the shots when L(k -> 0), the inclination alone, falls below the
+    likelihood-ratio cut at the level (exp(-chi2_1(level) / 2): 0.61 at 68 %), bounded above
+    when L(k_top) does. Two-sided: the central interval of the posterior; bounded above only:
+    ``k_low`` = 0, ``k_high`` its ``level`` quantile ("k < k_high"); bounded below only:
+    ``k_high`` = inf ("k > k_low", the prior's top the only upper end); neither: 'none'.
+
+    Returns
+    -------
+    dict
+        ``bound`` ('two-sided', 'upper', 'lower', 'none'), ``k_low``, ``k_high``,
+        ``k_median``, ``k95`` (the same rule at 95 %), ``prior`` (words).
+    """
+    cut = math.exp(-0.5 * stats.chi2.ppf(level, 1))
+    free_low = post["flat_ratio"] > cut
+    free_high = post["top_ratio"] > cut
+    pst = k_posterior(post, **prior)
+    q = lambda p: _edge_quantile(pst["edges"], pst["mass"], p)  # noqa: E731
+
+    def ends(lv):
+        if free_low and free_high:
+            return 0.0, math.inf
+        if free_low:
+            return 0.0, q(lv)
+        if free_high:
+            return q(1 - lv), math.inf
+        return q(0.5 - lv / 2), q(0.5 + lv / 2)
+
+    bound = ("none" if free_low and free_high else "upper" if free_low else
+             "lower" if free_high else "two-sided")
+    lo, hi = ends(level)
+    return {"bound": bound, "k_low": lo, "k_high": hi, "k_median": q(0.5),
+            "k95": ends(0.95), "prior": pst["words"]}
+
+
+#: The priors the interval is recomputed under (:func:`k_prior_sensitivity`): the default's
+#: top halved and doubled, log-uniform over four and over six decades below the top, and the
+#: scatter log-uniform instead of uniform.
+PRIOR_ALTERNATIVES = (
+    {"prior": "uniform", "k_hi": 0.5},
+    {"prior": "uniform", "k_hi": 2.0},
+    {"prior": "log-uniform", "k_lo": 1e-4, "k_hi": 1.0},
+    {"prior": "log-uniform", "k_lo": 1e-6, "k_hi": 1.0},
+    {"prior": "uniform", "s_prior": "log-uniform"},
+)
+
+
+def k_prior_sensitivity(post: dict, level: float = ONE_SIGMA,
+                        alternatives=PRIOR_ALTERNATIVES) -> dict:
+    """How far the interval moves when the prior or its range changes.
+
+    Each alternative's interval (:func:`k_interval`, the same one- or two-sided rule), and
+    ``largest_shift``: the largest move of either end in units of the default interval's
+    width (a one-sided interval's width is its upper end). Tops above the default's are cut at
+    the grid's end (2 k_top)."""
+    base = k_interval(post, level)
+    width = (base["k_high"] - base["k_low"]) if math.isfinite(base["k_high"]) else math.nan
+    rows = []
+    shift = 0.0
+    for alt in alternatives:
+        alt = {kk: (min(v, 2.0 * post["k_top"]) if kk == "k_hi" else v)
+               for kk, v in alt.items()}
+        r = k_interval(post, level, **alt)
+        d = max(abs(r["k_low"] - base["k_low"]),
+                abs(r["k_high"] - base["k_high"]) if math.isfinite(r["k_high"] + base["k_high"])
+                else 0.0)
+        r["shift"] = d / width if width > 0 else math.nan
+        shift = max(shift, r["shift"]) if math.isfinite(r["shift"]) else shift
+        rows.append(r)
+    return {"default": base, "alternatives": rows, "largest_shift": shift}
 
 
 def _quantile(x, w, p):
@@ -247,30 +452,27 @@ def fit_k_from_shots(alpha_peak_mps2, theta_deg, collapse, theta_m_deg,
     m = collapse_margin(th, tm, g)
     lo, hi = _separating_interval(a, m, y)
     post = shot_likelihood_k(a, th, y, theta_m_deg, g, theta_m_err_deg)
-    p_lo, p_hi = 0.5 - level / 2, 0.5 + level / 2
-    k_low = _quantile(post["k"], post["weight"], p_lo)
-    k_high = _quantile(post["k"], post["weight"], p_hi)
-    k_med = _quantile(post["k"], post["weight"], 0.5)
+    sens = k_prior_sensitivity(post, level)
+    iv = sens["default"]
     method = ("likelihood integrated over s (uniform on (0, "
               f"{post['s_max']:.3g}] m/s2)" + (" and theta_m" if theta_m_err_deg else "")
-              + f", central {level:.1%}")
-    k95 = (_quantile(post["k"], post["weight"], 0.025),
-           _quantile(post["k"], post["weight"], 0.975))
-    common = dict(k_low=k_low, k_high=k_high, k_median=k_med, level=level,
-                  interval_method=method, theta_m_deg=tm_report, theta_m_per_shot=per_shot)
+              + f", {iv['prior']}, " + {"two-sided": f"central {level:.1%}",
+                                        "upper": f"one-sided {level:.1%} (k -> 0 allowed)",
+                                        "lower": f"one-sided {level:.1%} (the prior's top "
+                                                 "allowed)",
+                                        "none": "not bounded"}[iv["bound"]])
+    common = dict(k_low=iv["k_low"], k_high=iv["k_high"], k_median=iv["k_median"],
+                  level=level, interval_method=method, theta_m_deg=tm_report,
+                  theta_m_per_shot=per_shot, bound=iv["bound"], prior=iv["prior"],
+                  prior_sensitivity=sens)
+    k95 = tuple(iv["k95"])
     if nc == 0 or nc == n:
         word = "crater" if nc == 0 else "collapse"
-        if nc == 0:  # every shot held: k is bounded above
-            k95 = (0.0, _quantile(post["k"], post["weight"], 0.95))
-            k_low, k_high = 0.0, _quantile(post["k"], post["weight"], level)
-            text = f"k < {k95[1]:.3g} (95 %)"
-        else:  # every shot collapsed: bounded below
-            k95 = (_quantile(post["k"], post["weight"], 0.05), math.inf)
-            k_low, k_high = _quantile(post["k"], post["weight"], 1 - level), math.inf
-            text = f"k > {k95[0]:.3g} (95 %)"
-        common.update(k_low=k_low, k_high=k_high)
+        text = (f"k < {k95[1]:.3g}" if iv["bound"] == "upper" else
+                f"k > {k95[0]:.3g}" if iv["bound"] == "lower" else
+                f"{k95[0]:.3g} < k < {k95[1]:.3g}")
         return ShotFit("one_class", f"every shot is a {word}: k is bounded on one side only, "
-                       f"{text}", n, nc, k_separating=(lo, hi), k95=k95, **common)
+                       f"{text} (95 %)", n, nc, k_separating=(lo, hi), k95=k95, **common)
     if lo < hi:
         return ShotFit("separated", f"the outcomes are perfectly separated: every k in "
                        f"({lo:.4g}, {hi:.4g}) classifies all {n} shots right; the likelihood "
