@@ -66,7 +66,7 @@ def test_probabilities_are_the_fits_likelihood():
     feats = [pulse_features(_record(a, T, rng), FS) for a, T in zip(alpha, tau, strict=True)]
     cmp = compare_criteria(feats, th, y, tm, theta_m_err_deg=sem)
     P = collapse_probabilities(cmp["criteria"], feats, th)
-    assert set(P) == {"peak", "newmark", "impulse", "arias"}
+    assert set(P) == {"angle", "peak", "newmark", "impulse", "arias"}
     for name, p in P.items():
         f = cmp["criteria"][name]
         dz = (f["theta_m_deg"] - tm) / sem

@@ -107,6 +107,11 @@ def collapse_probabilities(fits: dict, features, theta_deg, theta_m_deg=None,
 def _probability(name: str, f: dict, stacked: tuple, th, tm, g: float):
     """:func:`collapse_probabilities` of one criterion on :func:`_stack`'s arrays; None where
     the criterion is unfitted."""
+    if name == "angle":  # the inclination alone: Phi((theta - (theta_m - delta)) / s)
+        if not (np.isfinite(f.get("aic", np.nan)) and f.get("s_deg", 0) > 0):
+            return None
+        tm = np.broadcast_to(np.asarray(tm, float), stacked[0].shape)
+        return special.ndtr((th - tm + f["threshold"]) / f["s_deg"])
     if not (np.isfinite(f.get("aic", np.nan)) and np.isfinite(f["k"]) and f["s_mps2"] > 0):
         return None
     peak, arias, nm, imp, alpha = stacked
