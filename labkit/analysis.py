@@ -32,7 +32,7 @@ __all__ = ["Analysis", "conditions_table", "analyse_campaign", "analyse_ingest",
            "k_shots_text", "THETA_M_MODES"]
 
 #: The rules for theta_m in the shot fit.
-THETA_M_MODES = ("plateau", "interpolated")
+THETA_M_MODES = ("plateau", "interpolated", "shot")
 
 
 def _g(x: float) -> str:
@@ -181,10 +181,12 @@ def analyse_ingest(ing: IngestResult, *, law: AttenuationLaw | None = None,
         Monte Carlo draws for k.
     seed : int
         Monte Carlo seed.
-    theta_m_mode : {'plateau', 'interpolated'}
+    theta_m_mode : {'plateau', 'interpolated', 'shot'}
         theta_m in the shot fit: the plateau mean (the paper), fitted as a nuisance parameter
         constrained by its standard error, or theta_m(W) interpolated linearly between the
-        measured W (taken as exact) for each shot's W.
+        measured W (taken as exact) for each shot's W, or each shot's own from runs.csv's
+        ``theta_m_deg`` column (a layer measured per preparation, a simulated layer's slip
+        angle; taken as exact; shots without one are left out of the fits and named).
     """
     if theta_m_mode not in THETA_M_MODES:
         raise ValueError(f"theta_m_mode: expected one of {THETA_M_MODES}, got {theta_m_mode!r}")
@@ -211,7 +213,8 @@ def analyse_ingest(ing: IngestResult, *, law: AttenuationLaw | None = None,
             f"{cons['p']:.2g}); the mean at W = {cons['W_max_dev']:g} lies "
             f"{cons['max_dev_se']:.1f} standard errors from the common value. The plateau mean "
             f"{plateau['mean_deg']:.2f} deg is a poor description there: "
-            + ("the shot fit uses theta_m(W) interpolated instead." if theta_m_mode != "plateau"
+            + ("the shot fit uses theta_m(W) interpolated instead." if theta_m_mode == "interpolated"
+               else "the shot fit uses each shot's own theta_m instead." if theta_m_mode == "shot"
                else "use --theta-m interpolate, or a narrower --w-range."))
     base = Base.rectangle(setup.container_width_m, setup.container_length_m)
     kw = dict(thickness_m=setup.layer_thickness_m, grain_m=setup.grain_diameter_m, base=base,
@@ -244,8 +247,19 @@ def analyse_ingest(ing: IngestResult, *, law: AttenuationLaw | None = None,
             "theta-W diagram but left out of the alpha_peak-theta diagram and the k fit "
             "(set --w-range to include them).")
     usable = sel[fit_mask(sel)]
-    # each fitted shot's theta_m: the plateau mean, or theta_m(W) interpolated
+    if theta_m_mode == "shot":  # each shot's own theta_m, from the run sheet
+        own = pd.to_numeric(usable.get("theta_m_deg", pd.Series(np.nan, index=usable.index)),
+                            errors="coerce")
+        lack = usable.loc[~np.isfinite(own.to_numpy(float)), "run_id"].tolist()
+        if lack:
+            notes.append(f"{len(lack)} shot(s) without their own theta_m_deg in runs.csv, left "
+                         "out of the k fit and the criteria (--theta-m shot reads each shot "
+                         "against its own): " + ", ".join(map(str, lack[:20]))
+                         + (" ..." if len(lack) > 20 else ""))
+            usable = usable[np.isfinite(own.to_numpy(float))]
+    # each fitted shot's theta_m: the plateau mean, theta_m(W) interpolated, or its own
     tm_shot = (plateau["mean_deg"] if theta_m_mode == "plateau" else
+               usable["theta_m_deg"].to_numpy(float) if theta_m_mode == "shot" else
                theta_m_at(usable["W"].to_numpy(), tm_tbl)[0])
     excluded = unexplained_shots(usable, tm_shot, setup.gravity_mps2)
     if excluded:
@@ -267,6 +281,10 @@ def analyse_ingest(ing: IngestResult, *, law: AttenuationLaw | None = None,
     if theta_m_mode == "plateau":
         tm = plateau["mean_deg"]
         tm_err = plateau["sem_deg"]
+    elif theta_m_mode == "shot":
+        tm = tm_shot
+        notes.append("theta_m of each shot its own layer's, from runs.csv's theta_m_deg, taken "
+                     "as exact in the k fit and the criteria")
     else:
         tm = tm_shot
         notes.append("theta_m of each shot interpolated linearly in W between the measured "
@@ -322,6 +340,8 @@ def criteria_shots(an: Analysis) -> tuple[pd.DataFrame, object, float | None]:
     use = shots[shots["run_id"].isin(list(an.ingest.pulses)).to_numpy()]
     if an.theta_m_mode == "plateau":
         return use, an.plateau["mean_deg"], an.plateau["sem_deg"]
+    if an.theta_m_mode == "shot":
+        return use, use["theta_m_deg"].to_numpy(float), None
     return use, theta_m_at(use["W"].to_numpy(), an.theta_m_tbl)[0], None
 
 

@@ -36,7 +36,7 @@ __all__ = ["IngestResult", "ingest_campaign", "write_ingest", "SHOT_COLUMNS",
            "MANIFEST_COLUMNS", "PARALLEL_MIN_SHOTS"]
 
 SHOT_COLUMNS = ["run_id", "W", "theta_deg", "outcome", "waveform", "thickness_mm", "speed_mps",
-                "date", "notes", "alpha_peak_mps2", "t_peak_s", "onset_s", "baseline_mps2",
+                "theta_m_deg", "date", "notes", "alpha_peak_mps2", "t_peak_s", "onset_s", "baseline_mps2",
                 "noise_rms_mps2", "snr", "polarity", "flags", "first_pulse_mps2",
                 "opposite_peak_mps2", "late_excursion_mps2", "late_excursion_s", "sampling_rate_hz", "n_samples",
                 "format", "sha256", "exclude"]
@@ -302,6 +302,7 @@ def _reduce_one(task):
         "run_id": run["run_id"], "W": run["W"], "theta_deg": run["theta_deg"],
         "outcome": run["outcome"], "waveform": str(rel), "thickness_mm": thickness,
         "speed_mps": speed,
+        "theta_m_deg": run.get("theta_m_deg", float("nan")),
         "date": run.get("date") or "", "notes": run.get("notes") or "",
         "alpha_peak_mps2": res.alpha_peak_mps2, "t_peak_s": res.t_peak_s,
         "onset_s": res.onset_s, "baseline_mps2": res.baseline_mps2,

@@ -205,11 +205,12 @@ def _model_args(p):
                    help="water contents on theta_m's plateau: the shots of the alpha-theta "
                         "diagram and of the k fit (default 0.0069,0.020, the paper's); shots "
                         "outside are counted and said")
-    g.add_argument("--theta-m", choices=["plateau", "interpolate"], default="plateau",
+    g.add_argument("--theta-m", choices=["plateau", "interpolate", "shot"], default="plateau",
                    help="theta_m in the shot fit: 'plateau', the mean over --w-range with its "
                         "standard error (fitted as a constrained nuisance parameter, the "
-                        "paper's rule), or 'interpolate', theta_m(W) of each shot's W, linear "
-                        "between the measured W (default plateau)")
+                        "paper's rule), 'interpolate', theta_m(W) of each shot's W, linear "
+                        "between the measured W, or 'shot', each shot's own from runs.csv's "
+                        "theta_m_deg column (a simulated layer's slip angle) (default plateau)")
 
 
 def _add_pick(s):
@@ -585,7 +586,7 @@ def _cmd_k(a) -> int:
 
 
 def _theta_m_mode(a) -> str:
-    return {"plateau": "plateau", "interpolate": "interpolated"}[a.theta_m]
+    return {"plateau": "plateau", "interpolate": "interpolated", "shot": "shot"}[a.theta_m]
 
 
 def _print_analysis(an, prefix: str):

@@ -349,6 +349,8 @@ def write_report(a: Analysis, out_dir, *, title: str | None = None, command: str
         for r in ing.shots.itertuples())
     tm_rule = ("plateau mean (a nuisance parameter constrained by its standard error)"
                if a.theta_m_mode == "plateau" else
+               "each shot's own &theta;<sub>m</sub> (runs.csv's theta_m_deg), taken as exact"
+               if a.theta_m_mode == "shot" else
                "interpolated &theta;<sub>m</sub>(W) of each shot, taken as exact")
     shot_table = ("<table class='t'><tr><th>run_id (plot)</th><th>W</th><th>&theta; [deg]</th>"
                   "<th>V [m/s]</th><th>&alpha;<sub>peak</sub> [m/s&sup2;]</th><th>outcome</th><th>SNR</th>"

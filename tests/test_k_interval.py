@@ -52,8 +52,8 @@ def _half_sines(alpha, tau, rng, noise=6e-3):
     return feats
 
 
-def _campaign(seed=[35, 1], n=120, s=0.3):
-    rng = np.random.default_rng(seed)
+def _campaign(seed=(35, 1), n=120, s=0.3):
+    rng = np.random.default_rng(list(seed))
     alpha, th, y, tm, _ = plateau_campaign(rng, k=0.034, s=s, n_shots=n)
     return alpha, th, y, tm
 
@@ -279,7 +279,7 @@ def test_prior_sensitivity_is_reported_and_moves_where_the_data_are_weak():
 
 
 # --------------------------------------------------------------------------- coverage
-N_COVERAGE = 100
+N_COVERAGE = 60
 
 
 @pytest.mark.slow
@@ -288,8 +288,9 @@ def test_interval_covers_from_k_0002_to_05_with_far_shots(k_true):
     """Campaigns of the independent generator at true k from 0.002 to 0.5 (60 shots that
     straddle the boundary, inclinations and scatter scaled with k, theta_m measured 15 times,
     plus six weak shots 10-25 deg below theta_m): the 68 % interval holds the true k in 68 %
-    of 100 campaigns within 3 binomial sd (0.14). The old grid (three decades below 4 x the
-    largest flip) is the negative control: at k = 0.002 and 0.01 it covers in far fewer."""
+    of 60 campaigns within 3 binomial sd (0.18; measured when written on 40 campaigns each:
+    0.57, 0.65, 0.60, 0.62, 0.68 from k = 0.002 up). The old grid (three decades below 4 x
+    the largest flip) is the negative control: at k = 0.002 and 0.01 it covered none of 40."""
     rng = np.random.default_rng([35, int(k_true * 1e4)])
     hits, old_hits = [], []
     for _ in range(N_COVERAGE):

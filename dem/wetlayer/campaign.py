@@ -540,12 +540,15 @@ def write_campaign_files(out: Path, plan: CampaignPlan, preset_name: str, tilts:
                      # the speed at impact, as a lab measures it (a slow projectile that
                      # falls into a pocket before it touches hits faster than it started)
                      "speed_mps": f"{s.get('impact_speed_mps') or s['speed_mps']:.4g}",
+                     # the layer's own slip angle: its theta_m (labkit --theta-m shot reads
+                     # each shot against it; empty where the layer never slipped)
+                     "theta_m_deg": f"{slip:.3f}" if slip is not None else "",
                      "notes": f"DEM layer seed {s['seed']}; its slip angle "
                               + (f"{slip:.2f} deg" if slip is not None else "above max")
                               + f"; mean downslope motion {s['mean_downslope_d']:.3f} d"})
     atomic_write_text(out / "runs.csv", _csv(rows, ["run_id", "W", "theta_deg", "outcome",
                                                     "waveform", "thickness_mm", "speed_mps",
-                                                    "notes"]))
+                                                    "theta_m_deg", "notes"]))
     tm = [{"W": f"{t['W']:g}", "theta_m_deg": f"{t['theta_slip_deg']:.3f}"}
           for t in sorted(tilts, key=lambda t: (t["W"], t["seed"])) if t["slipped"]]
     atomic_write_text(out / "theta_m.csv", _csv(tm, ["W", "theta_m_deg"]))

@@ -118,7 +118,7 @@ K_TOP = 1.0
 #: (:data:`FLAT_FRACTION`) to twice the prior's top, 8 points a decade in k.
 SHOT_GRID = (160, 24, 11)
 _COARSE_PER_DECADE = 8
-_COARSE_ST = (16, 7)
+_COARSE_ST = (16, 9)
 
 #: Below k_flat the likelihood no longer changes with k: every shot's k alpha_peak is below
 #: this fraction of the smallest scatter on the grid and of the smallest margin a shot must
@@ -128,6 +128,11 @@ FLAT_FRACTION = 1e-3
 
 #: The scatter's grid spans four decades below its prior's top s_max [m/s2].
 S_DECADES = 4
+
+#: theta_m's grid step, as a fraction of the likelihood's width in theta_m at fixed k, and
+#: the most nodes in theta_m one pass takes (a finer need zooms onto the mass first).
+THETA_M_STEP_OF_WIDTH = 0.3
+THETA_M_MAX_NODES = 61
 
 
 def _loglike_grid(a, sign, m, k, sg):
@@ -216,47 +221,92 @@ def shot_likelihood_k(alpha_peak_mps2, theta_deg, collapse, theta_m_deg,
     a_max = max(float(np.max(np.abs(a))), 1e-300)
     k_flat = FLAT_FRACTION * min(s_lo / a_max, flip_min, k_top)
 
-    def margins(nt):
+    sem = float(theta_m_err_deg) if use_err else 0.0
+
+    def margins(offs):
+        """Each shot's margin at theta_m + each offset [deg], and the offsets' log weights
+        (theta_m's normal prior times the cell width: absolute, so passes over different
+        ranges of theta_m stay comparable)."""
         if not use_err:
             return m_exact[:, None], np.zeros(1)
-        offs = np.linspace(-3.5, 3.5, nt) * theta_m_err_deg
-        lw = -0.5 * (offs / theta_m_err_deg) ** 2
-        return (collapse_margin(th[:, None], float(theta_m_deg) + offs[None, :], g),
-                lw - np.log(np.exp(lw).sum()))
+        d = (offs[1] - offs[0]) if len(offs) > 1 else 8.0 * sem
+        lw = -0.5 * (offs / sem) ** 2 - 0.5 * math.log(2 * math.pi) + math.log(d / sem)
+        return collapse_margin(th[:, None], float(theta_m_deg) + offs[None, :], g), lw
 
-    def evaluate(k, ns, nt):
+    def evaluate(k, ns, offs):
         sg = np.geomspace(s_lo, s_max, ns)
-        m, log_wt = margins(nt)
+        m, log_wt = margins(offs)
         logl = _loglike_grid(a, sign, m, k, sg)
         lk = _marginal(logl, _s_log_weights(sg, "uniform"), log_wt)
         lk_logs = _marginal(logl, _s_log_weights(sg, "log-uniform"), log_wt)
         return sg, logl, log_wt, lk, lk_logs
 
+    def mass_range(x, mass, pad=1):
+        cum = np.cumsum(mass) / mass.sum()
+        i0 = max(int(np.searchsorted(cum, 1e-7)) - pad, 0)
+        i1 = min(int(np.searchsorted(cum, 1 - 1e-7)) + pad, len(x) - 1)
+        return x[i0], x[i1]
+
+    def joint_mass(k, sg, logl, log_wt):
+        """(K, S, T) posterior mass under the uniform priors (k cells, s weights, theta_m's)."""
+        wk, _ = _cell_widths(k)
+        wk = np.where(k <= k_top, wk, 0.0)
+        t = logl + _s_log_weights(sg, "uniform")[None, :, None] + log_wt[None, None, :]
+        return np.exp(t - t.max()) * wk[:, None, None]
+
     decades = math.log10(2.0 * k_top / k_flat)
     kc = np.geomspace(k_flat, 2.0 * k_top, max(int(math.ceil(decades * _COARSE_PER_DECADE)), 16))
-    _, _, _, lkc, lkc_s = evaluate(kc, *_COARSE_ST)
-    # where the mass lies under the uniform prior (the coarse cells' widths)
-    inside = kc <= k_top
-    wc, _ = _cell_widths(kc)
-    mc = np.where(inside, np.exp(lkc - lkc.max()) * wc, 0.0)
-    cum = np.cumsum(mc) / mc.sum()
-    i0 = max(int(np.searchsorted(cum, 1e-7)) - 1, 0)
-    i1 = min(int(np.searchsorted(cum, 1 - 1e-7)) + 1, len(kc) - 1)
-    lo, hi = kc[i0], kc[i1]
+    offs_c = np.linspace(-4 * sem, 4 * sem, _COARSE_ST[1]) if use_err else np.zeros(1)
+    sgc, logl_c, lwt_c, lkc, lkc_s = evaluate(kc, _COARSE_ST[0], offs_c)
+    mc = joint_mass(kc, sgc, logl_c, lwt_c)
+    lo, hi = mass_range(kc, mc.sum(axis=(1, 2)))
     # ... and the profile likelihood's maximum with a margin, wherever the mass is
     j = int(np.argmax(lkc))
     lo, hi = min(lo, kc[max(j - 2, 0)]), max(hi, kc[min(j + 2, len(kc) - 1)])
     nk, ns, nt = grid
+    # theta_m's grid must resolve the likelihood's width in theta_m at fixed k, about
+    # s / (dm/dtheta_m) (dm/dtheta_m = g sin(theta) / sin(theta_m)^2 per radian): a sharp
+    # campaign pins theta_m far below its measurement's error, and a grid coarser than that
+    # puts the interval where a grid node happens to lie. Zoom on the mass until the step is
+    # under THETA_M_STEP_OF_WIDTH of that width (at most THETA_M_MAX_NODES nodes a pass).
+    offs = offs_c
+    narrowed = False
+    if use_err:
+        dmdt = (g * float(np.median(np.sin(np.radians(th))))
+                / math.sin(math.radians(float(theta_m_deg))) ** 2 * math.pi / 180.0)
+        center, half = 0.0, 4.0 * sem
+        s_mass, sg_cur = mc.sum(axis=(0, 2)), sgc
+        for _ in range(6):
+            s_med = float(np.interp(0.5, np.cumsum(s_mass) / s_mass.sum(), sg_cur))
+            step = THETA_M_STEP_OF_WIDTH * s_med / max(dmdt, 1e-300)
+            n_need = int(math.ceil(2 * half / step)) + 1
+            if n_need <= THETA_M_MAX_NODES:
+                offs = np.linspace(center - half, center + half, max(n_need, nt))
+                break
+            offs = np.linspace(center - half, center + half, THETA_M_MAX_NODES)
+            kz = np.geomspace(lo, hi, max(nk // 3, 24))
+            sg_cur, logl_z, lwt_z, _, _ = evaluate(kz, ns, offs)
+            mz = joint_mass(kz, sg_cur, logl_z, lwt_z)
+            t_lo, t_hi = mass_range(offs, mz.sum(axis=(0, 1)))
+            lo2, hi2 = mass_range(kz, mz.sum(axis=(1, 2)))
+            lo, hi = min(lo, lo2), max(hi, hi2)
+            center, half = 0.5 * (t_lo + t_hi), max(0.5 * (t_hi - t_lo), 1e-9)
+            s_mass = mz.sum(axis=(0, 2))
+            narrowed = True
     kf = np.geomspace(lo, hi, nk)
-    sg, logl, log_wt, lkf, lkf_s = evaluate(kf, ns, nt)
-    # the two passes' marginal likelihoods agree to the quadrature's accuracy; one merged grid
+    sg, logl, log_wt, lkf, lkf_s = evaluate(kf, ns, offs)
+    # the two passes' marginal likelihoods agree to the quadrature's accuracy (where the
+    # coarse pass resolves theta_m; outside the fine range it holds < 1e-7 of the mass)
     keep = (kc < lo * (1 - 1e-12)) | (kc > hi * (1 + 1e-12))
     k = np.concatenate([kc[keep], kf])
     lk = np.concatenate([lkc[keep], lkf])
     lk_s = np.concatenate([lkc_s[keep], lkf_s])
     order = np.argsort(k)
     k, lk, lk_s = k[order], lk[order], lk_s[order]
-    top_l = float(lk.max())
+    # the ends (k -> 0: the inclination alone; the prior's top) on the fine pass's
+    # quadrature, so that the one-sided rule compares like with like
+    _, _, _, l_end, _ = evaluate(np.array([k_flat, k_top]), ns, offs)
+    top_l = max(float(lk.max()), float(l_end.max()))
     lk, lk_s = lk - top_l, lk_s - float(lk_s.max())
     prof = (logl + log_wt[None, None, :]).max(axis=(1, 2))
     joint = np.exp(logl - float(logl.max()) + log_wt[None, None, :])
@@ -265,8 +315,9 @@ def shot_likelihood_k(alpha_peak_mps2, theta_deg, collapse, theta_m_deg,
     out = {"k": k, "loglike_k": lk, "loglike_k_logs": lk_s, "s": sg,
            "s_weight": ws / ws.sum(), "loglike_max": float(logl.max()), "s_max": s_max,
            "k_top": float(k_top), "k_flat": float(k_flat),
-           "flat_ratio": float(np.exp(lk[0])), "top_ratio": float(np.exp(np.interp(
-               k_top, k, lk))), "profile_loglike": prof, "k_profile": kf}
+           "flat_ratio": float(np.exp(l_end[0] - top_l)),
+           "top_ratio": float(np.exp(l_end[1] - top_l)), "profile_loglike": prof,
+           "k_profile": kf, "theta_m_offsets_deg": offs, "theta_m_narrowed": narrowed}
     out["weight"] = k_posterior(out)["mass"]
     return out
 
