@@ -23,7 +23,9 @@ that straddles it is 0.05-2 deg below theta_m, the peak's 0.2-4 deg. The familie
   from the slide's boundary (the design measured before 2026-12-18);
 - ``newmark-1ms``: one duration (1 ms) for every shot, 0.05-2 deg: nothing tells the
   criteria apart;
-- ``newmark-adaptive``, ``peak-adaptive`` (tests/independent_campaigns.py's
+- ``angle``: the inclination alone (issue 35: the layer gives way within 1.5 deg of theta_m,
+  sd 0.2 deg, whatever the pulse), 0.05-3 deg below;
+- ``newmark-adaptive``, ``peak-adaptive``, ``angle-adaptive`` (tests/independent_campaigns.py's
   ADAPTIVE_DESIGNS): 20 shots of that criterion's design above, then four rounds of 10 placed
   by labkit's adaptive design (labkit.model.design.suggest_shots: each round refits the
   criteria and shoots where they disagree most; a shot repeats a recorded shot's duration,
@@ -67,6 +69,9 @@ from tests.independent_campaigns import (  # noqa: E402
 FAMILIES = {**{k: v + (None, 0) for k, v in CRITERION_DESIGNS.items()}, **ADAPTIVE_DESIGNS}
 
 P68 = math.erf(1 / math.sqrt(2))
+
+#: The criteria with a k (the inclination alone has none).
+K_CRITERIA = tuple(c for c in CRITERIA if c != "angle")
 FS = 5e4
 NOISE = 6e-3
 
@@ -111,9 +116,9 @@ def one_campaign(args):
             "collapses": int(np.sum(y)), "undesigned_shots": undesigned,
             "delta_aic": cmp["delta_aic"],
             "covered": {c: bool(f["k_low"] <= k <= f["k_high"])
-                        for c, f in cmp["criteria"].items()},
+                        for c, f in cmp["criteria"].items() if c in K_CRITERIA},
             "bounded": {c: bool(not math.isfinite(f["k_high"]) or f.get("k_high_assumed"))
-                        for c, f in cmp["criteria"].items()}}
+                        for c, f in cmp["criteria"].items() if c in K_CRITERIA}}
 
 
 def summarise(name, gen, durations, below, first, rounds, results, n_shots):
@@ -130,12 +135,14 @@ def summarise(name, gen, durations, below, first, rounds, results, n_shots):
            "peak_or_time_course": {v: sum(r["peak_or_time_course"] == v for r in results) / n
                                    for v in ("peak", "time course", "cannot tell")},
            "coverage": {c: float(np.mean([r["covered"][c] for r in results]))
-                        for c in CRITERIA},
+                        for c in K_CRITERIA},
            "k_bounded_below_only": {c: sum(r["bounded"][c] for r in results) / n
-                                    for c in CRITERIA},
+                                    for c in K_CRITERIA},
            "binomial_sd": math.sqrt(P68 * (1 - P68) / n)}
     p = row["preferred"][gen]
     row["preferred_binomial_sd"] = math.sqrt(max(p * (1 - p), 1e-12) / n)
+    cov = (f"; k covered ({gen}'s interval) {row['coverage'][gen]:.2f} (nominal {P68:.2f} "
+           f"+/- {row['binomial_sd']:.2f})" if gen in K_CRITERIA else "")
     how = (f"{first} shots {below[0]:g}-{below[1]:g} deg below, then {rounds} designed rounds"
            if rounds else f"{below[0]:g}-{below[1]:g} deg below")
     print(f"{name:15s} ({gen}, {durations[0] * 1e3:g}-{durations[1] * 1e3:g} ms, {how}; "
@@ -143,9 +150,8 @@ def summarise(name, gen, durations, below, first, rounds, results, n_shots):
               f"{c} {v:.2f}" for c, v in row["preferred"].items())
           + f"; cannot tell apart {row['indistinguishable']:.2f}; peak or time course: "
           + ", ".join(f"{v} {x:.2f}" for v, x in row["peak_or_time_course"].items())
-          + f"; k covered ({gen}'s interval) "
-          f"{row['coverage'][gen]:.2f} (nominal {P68:.2f} +/- {row['binomial_sd']:.2f}); "
-          "others " + ", ".join(f"{c} {v:.2f}" for c, v in row["coverage"].items() if c != gen),
+          + cov + "; k covered by "
+          + ", ".join(f"{c} {v:.2f}" for c, v in row["coverage"].items() if c != gen),
           flush=True)
     return row
 

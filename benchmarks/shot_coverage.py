@@ -38,7 +38,7 @@ P68 = math.erf(1 / math.sqrt(2))
 def _profile_interval(post):
     pl = post["profile_loglike"]
     inside = pl >= pl.max() - 0.5
-    return float(post["k"][inside].min()), float(post["k"][inside].max())
+    return float(post["k_profile"][inside].min()), float(post["k_profile"][inside].max())
 
 
 def main(argv=None):

@@ -84,9 +84,9 @@ def k_shots_text(fit: ShotFit) -> str:
             f"(maximum likelihood, n = {fit.n}; threshold scatter s = {_g(fit.s_mps2)} m/s2)")
 
 
-def prior_text(fit: ShotFit) -> str | None:
+def prior_text(fit: ShotFit, full: bool = True) -> str | None:
     """The prior on k and how far the interval moves under others, in words (None where
-    nothing was integrated)."""
+    nothing was integrated); ``full``: every alternative's interval too."""
     sens = fit.prior_sensitivity or {}
     alts = sens.get("alternatives") or []
     if not alts:
@@ -101,8 +101,9 @@ def prior_text(fit: ShotFit) -> str | None:
     return (f"Prior: {fit.prior} (k is the fraction of the sensor's acceleration the layer "
             "takes, at most 1; uniform so that k -> 0, the inclination alone, needs no cut-off), "
             "s uniform on (0, s_max]. Under other priors the interval moves by at most "
-            f"{worst['shift']:.2f} of its width ({worst['prior']}: {iv(worst)}); "
-            + "; ".join(f"{r['prior']}: {iv(r)}" for r in alts if r is not worst) + ".")
+            f"{worst['shift']:.2f} of its width ({worst['prior']}: {iv(worst)})"
+            + ("; " + "; ".join(f"{r['prior']}: {iv(r)}" for r in alts if r is not worst)
+               if full else "") + ".")
 
 
 def separating_at(fit: ShotFit, html: bool = False) -> str:

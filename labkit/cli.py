@@ -596,7 +596,7 @@ def _print_analysis(an, prefix: str):
     print(f"  k from the attenuation law: {an.k_linear.k:.4f} +/- {an.k_linear.k_err:.4f} "
           f"(68 %, linear)")
     print(f"  k from the shots: {k_shots_text(an.shot_fit)}")
-    if (said := prior_text(an.shot_fit)) is not None:
+    if (said := prior_text(an.shot_fit, full=False)) is not None:
         print(f"    {said}")
     for n in an.notes:
         print(f"  note: {n}", file=sys.stderr)

@@ -87,7 +87,15 @@ CRITERION_DESIGNS = {
     "newmark-4x": ("newmark", (0.25e-3, 1e-3), (0.05, 2.0)),
     "newmark-0.2deg": ("newmark", (0.25e-3, 1e-3), (0.2, 4.0)),
     "newmark-1ms": ("newmark", (1e-3, 1e-3), (0.05, 2.0)),
+    # the inclination alone (issue 35): the layer gives way within ANGLE_DELTA_DEG of theta_m
+    # whatever the pulse; the design straddles that, 0.05-3 deg below
+    "angle": ("angle", (0.1e-3, 1e-3), (0.05, 3.0)),
 }
+
+#: The inclination alone's generator: collapse when theta > theta_m - delta + eps, eps
+#: normal with sd ANGLE_S_DEG [deg].
+ANGLE_DELTA_DEG = 1.5
+ANGLE_S_DEG = 0.2
 
 #: Adaptive campaigns (labkit.model.design): name -> (generating criterion, durations [s],
 #: the first shots' inclinations below theta_m [deg], how many shots first, rounds of
@@ -97,6 +105,7 @@ CRITERION_DESIGNS = {
 ADAPTIVE_DESIGNS = {
     "newmark-adaptive": ("newmark", (0.1e-3, 1e-3), (0.05, 2.0), 20, 4),
     "peak-adaptive": ("peak", (0.1e-3, 1e-3), (0.2, 4.0), 20, 4),
+    "angle-adaptive": ("angle", (0.1e-3, 1e-3), (0.05, 3.0), 20, 4),
 }
 
 
@@ -113,8 +122,11 @@ def criterion_outcomes(rng: np.random.Generator, criterion: str, alpha, tau, the
     """Outcomes (True: collapse) of shots of alpha_peak ``alpha`` [m/s2], half-sine pulses of
     length ``tau`` [s] at inclinations ``theta`` [deg], the threshold scattered by s [m/s2]
     (one normal draw per shot), decided by ``criterion`` as :func:`criterion_campaign`
-    says; theta_m the true one [deg]."""
+    says ('angle': by the inclination alone, :data:`ANGLE_DELTA_DEG`); theta_m the true one
+    [deg]."""
     alpha, tau, theta = (np.asarray(v, float) for v in (alpha, tau, theta))
+    if criterion == "angle":  # the pulse plays no part
+        return theta > theta_m - ANGLE_DELTA_DEG + ANGLE_S_DEG * rng.standard_normal(alpha.size)
     eps = s * rng.standard_normal(alpha.size)
     t, tm = np.radians(theta), math.radians(theta_m)
     a_c = G * np.cos(t) - G * np.sin(t) / math.tan(tm)  # the paper's critical acceleration

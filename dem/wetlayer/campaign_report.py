@@ -427,7 +427,8 @@ def own_angle_fits(impacts, layer_slip: dict, g: float = G,
     angle (``layer_slip[(W, seed)]`` [deg], taken as exact), on the DEM's alpha_peak [m/s2]:
     all the shots, then each realisation (layer seed) alone where there are several. The
     shots of a layer that never slipped have no angle: left out, and counted in
-    ``no angle``. Rows: shots, n, collapse, status, k, k_low, k_high (68 %), k95 (95 %),
+    ``no angle``. Rows: shots, n, collapse, status, bound (two-sided, or 'upper': k < k_high,
+    the shots allow k -> 0), k, k_low, k_high (68 %), k95 (95 %),
     s [m/s2], no angle, message."""
     from labkit.model import fit_k_from_shots
 
@@ -442,7 +443,7 @@ def own_angle_fits(impacts, layer_slip: dict, g: float = G,
                                [s["outcome"] == "collapse" for s in have],
                                [layer_slip[(s["W"], s["seed"])] for s in have], g)
         rows.append({"shots": label, "n": fit.n, "collapse": fit.n_collapse,
-                     "status": fit.status, "k": fit.k, "k_low": fit.k_low,
+                     "status": fit.status, "bound": fit.bound, "k": fit.k, "k_low": fit.k_low,
                      "k_high": fit.k_high, "k95": f"{fit.k95[0]:.3g}-{fit.k95[1]:.3g}",
                      "s [m/s2]": fit.s_mps2, "no angle": len(sel) - len(have),
                      "message": fit.message})
@@ -760,10 +761,16 @@ def write_campaign_report(campaign_dir, report_dir, labkit_report=None) -> Path:
             return none if v is None else f"{v:.3g}"
 
         # one outcome class only: labkit gives a one-sided interval (k_high or k_low None)
-        k_said = (f"{'k = ' if ks.get('k') else 'median k = '}{k_shots:.3g} (68 %: "
-                  f"{bound(ks.get('k_low'), 'no lower bound')} to "
-                  f"{bound(ks.get('k_high'), 'no upper bound')}), from {ks.get('n')} shots; "
-                  f"{ks.get('message', '')}" if k_shots else str(ks.get("message", ks)))
+        side = ks.get("bound")
+        iv = (f"k < {bound(ks.get('k_high'), '?')} at 68 %, one-sided: the shots allow k -> 0"
+              if side == "upper" else
+              f"k > {bound(ks.get('k_low'), '?')} at 68 %, one-sided" if side == "lower" else
+              f"68 %: {bound(ks.get('k_low'), 'no lower bound')} to "
+              f"{bound(ks.get('k_high'), 'no upper bound')}")
+        k_said = (f"{'k = ' if ks.get('k') else 'median k = '}{k_shots:.3g} ({iv}), from "
+                  f"{ks.get('n')} shots; {ks.get('message', '')}"
+                  + (f"; prior {ks['prior']}" if ks.get("prior") else "")
+                  if k_shots else str(ks.get("message", ks)))
         rel = Path(labkit_report).resolve()
         try:
             rel = rel.relative_to(out.resolve())

@@ -937,7 +937,8 @@ SELECTION_RULE = (
     "1/2 chi2_0 + 1/2 chi2_1; Self & Liang 1987); any other richer criterion rejects it by "
     "an AIC more than 2 lower (Burnham & Anderson 2002); a criterion whose AIC is no lower than "
     "that of an equally simple one so rejected falls with it. Among the equally simple criteria "
-    "that survive, the lowest AIC; those within 2 of it are named as not told apart.")
+    "that survive, the lowest AIC (equal to 0.01: the one listed first, the paper's peak before "
+    "arias); those within 2 of it are named as not told apart.")
 
 
 def select_criterion(fits: dict) -> dict:
@@ -968,7 +969,9 @@ def select_criterion(fits: dict) -> dict:
     for level in sorted({COMPLEXITY[c] for c in ok}):
         alive = [c for c in ok if COMPLEXITY[c] == level and c not in rejected]
         if alive:
-            pref = min(alive, key=lambda c: ok[c]["aic"])
+            low = min(ok[c]["aic"] for c in alive)
+            # AIC equal to 0.01 (peak and arias at one pulse shape): the one listed first
+            pref = next(c for c in CRITERIA if c in alive and ok[c]["aic"] <= low + 0.01)
             tied = [c for c in alive if c != pref
                     and ok[c]["aic"] - ok[pref]["aic"] <= AIC_INDISTINCT + 1e-3]
             break
