@@ -306,8 +306,22 @@ def write_report(a: Analysis, out_dir, *, title: str | None = None, command: str
         fit_text += (f" Misclassified {fit.misclassification_rate:.1%} of {fit.n} shots; "
                      f"s = {readable(fit.s_mps2)} +/- {readable(fit.s_err_mps2)} m/s2.")
     fit_text += f" Interval: {html.escape(fit.interval_method)}."
-    if (said := prior_text(fit)) is not None:
+    if (said := prior_text(fit, full=False)) is not None:
         fit_text += " " + html.escape(said)
+    sens = (fit.prior_sensitivity or {}).get("alternatives") or []
+    sens_html = ""
+    if sens:
+        def _iv(r):
+            return (f"k < {readable(r['k_high'])}" if r["bound"] == "upper" else
+                    f"k > {readable(r['k_low'])}" if r["bound"] == "lower" else
+                    f"{readable(r['k_low'])} - {readable(r['k_high'])}")
+        base = fit.prior_sensitivity["default"]
+        rows_s = [{"prior": base["prior"] + " (the one used)", "interval": _iv(base),
+                   "moves by (of its width)": "-"}]
+        rows_s += [{"prior": r["prior"], "interval": _iv(r),
+                    "moves by (of its width)": f"{r['shift']:.2f}"} for r in sens]
+        sens_html = ("<p>The interval under other priors (k.json: "
+                     "<code>prior_sensitivity</code>):</p>" + _table(pd.DataFrame(rows_s)))
     agree = ""
     if fit.status == "fit" and np.isfinite(fit.k):
         d = abs(np.log(fit.k) - np.log(a.k_linear.k))
@@ -431,12 +445,16 @@ enters the boundary, not k.</p>
 <p class="{fit_box}">{fit_text}</p>{agree}
 <p>Model: P(collapse) = &Phi;((k &alpha;<sub>peak</sub> &minus; g (cos &theta; &minus; sin &theta; / tan &theta;<sub>m</sub>)) / s),
 &theta;<sub>m</sub> = {fit.theta_m_deg:.2f} deg. Where the likelihood has a maximum, k and s are
-fitted by maximum likelihood (lmfit); in every case the interval of k is the central
-{fit.level:.0%} of the likelihood integrated over the scatter s (uniform prior on (0, s<sub>max</sub>],
-s<sub>max</sub> the largest margin among the shots) and over &theta;<sub>m</sub> (its standard
-error): on campaigns from an independent generator this interval holds the true k at its level,
-separated campaigns included, where a profile-likelihood interval (s maximised) held it in only
-25-73 % (benchmarks/shot_coverage.py).</p>
+fitted by maximum likelihood (lmfit). The interval of k comes from the likelihood integrated
+over the scatter s (uniform prior on (0, s<sub>max</sub>], s<sub>max</sub> the largest margin
+among the shots) and over &theta;<sub>m</sub> (its standard error), with k uniform on (0, 1]
+(k is the fraction of the sensor's acceleration the layer takes), on a grid that runs from where
+the likelihood stops changing with k to twice the prior's top: central where the shots bound k
+on both sides, one-sided ("k &lt; ...") where the likelihood at k &rarr; 0, the inclination alone,
+stays within the level's likelihood-ratio cut of its maximum. On campaigns from an independent
+generator with true k from 0.002 to 0.5 this interval held the true k at its level
+(tests/test_k_interval.py); a profile-likelihood interval (s maximised) held it in only 25-73 %
+(benchmarks/shot_coverage.py).</p>{sens_html}
 {crit_html}
 <h2>&theta;<sub>m</sub>(W)</h2>
 {_table(a.theta_m_tbl)}
@@ -564,7 +582,7 @@ def _criteria_section(a: Analysis, out: Path):
     test_rows = pd.DataFrame([{
         "richer": t["richer"], "simpler": t["simpler"], "test": t["test"],
         "statistic": (f"LR = {t['statistic']:.2f}" if t["test"] != "AIC" else
-                      f"AIC lower by {t['statistic']:.2f}"),
+                      f"AIC {abs(t['statistic']):.2f} {'lower' if t['statistic'] >= 0 else 'higher'}"),
         "rejects the simpler (above)": f"{'yes' if t['rejects'] else 'no'} "
                                        f"({t['critical']:.2f})"} for t in tests])
     pulse = sel.get("pulse_matters")
