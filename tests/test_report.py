@@ -43,8 +43,16 @@ def test_report_files_and_content(report):
     # fitted shot's slide over the k grid, the same shots as the k fit
     assert "Which part of the pulse collapses the layer" in html
     cj = json.loads(paths["criteria.json"].read_text())
-    assert set(cj["criteria"]) == {"peak", "newmark", "impulse", "arias"}
-    assert cj["criteria"]["peak"]["n"] == an.shot_fit.n
+    assert set(cj["criteria"]) == {"angle", "peak", "newmark", "impulse", "arias"}
+    assert cj["criteria"]["peak"]["n"] == cj["criteria"]["angle"]["n"] == an.shot_fit.n
+    # the selection rule and its tests, on the page and in the file (issue 35)
+    assert cj["selection"]["preferred"] == cj["preferred"]
+    assert "simplest one that no richer one rejects" in html
+    assert any(t["test"] == "boundary LR" for t in cj["selection"]["tests"])
+    # k from the shots: the prior and how far other priors move the interval
+    ks = k["k_shots"]
+    assert ks["prior"] == "k uniform on (0, 1]" and len(ks["prior_sensitivity"]["alternatives"]) == 5
+    assert "The interval under other priors" in html
     import pandas as pd
 
     per = pd.read_csv(paths["criteria_shots.csv"])

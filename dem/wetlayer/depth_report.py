@@ -97,7 +97,9 @@ def depth_rows(study_dir, labkit_root=None) -> list[dict]:
             "labkit": kj is not None, "labkit_dir": lab_dir, "read_by_labkit": len(lab),
             "k_law": ka.get("k"), "k_law_err": ka.get("k_err"), "z_tilde": ka.get("z_tilde"),
             "k_shots": ks.get("k"), "k_shots_median": ks.get("k_median"),
-            "k_low": ks.get("k_low"), "k_high": ks.get("k_high"), "k_status": ks.get("status"),
+            # a one-sided bound ("k < k_high": the shots allow k -> 0) has no lower end
+            "k_low": None if ks.get("bound") == "upper" else ks.get("k_low"),
+            "k_high": ks.get("k_high"), "k_status": ks.get("status"),
             "k_message": ks.get("message"), "k_n": ks.get("n"), "k_n_collapse": ks.get("n_collapse"),
             "controls_collapsed": sum(c["outcome"] == "collapse" for c in controls),
             "helped": len(helped),
