@@ -549,19 +549,35 @@ def first_pulse(y: np.ndarray, i_onset: int) -> tuple[int, float]:
     return end, float(np.max(np.abs(y[i_onset:max(end, i_onset + 1)])))
 
 
+def trailing_max(a: np.ndarray, n: int) -> np.ndarray:
+    """out[i] = max(a[max(0, i - n + 1) : i + 1]): the running maximum over the trailing ``n``
+    samples, in O(len(a)) (van Herk / Gil-Werman: prefix and suffix maxima in blocks of n).
+    The same as scipy.ndimage.maximum_filter1d(a, n, origin=(n - 1) // 2, mode="nearest")
+    (tests/test_startup.py), without importing scipy.ndimage into a one-record command."""
+    a = np.asarray(a, dtype=float)
+    m = len(a)
+    if m == 0 or n <= 1:
+        return a.copy()
+    n_blocks = -(-(m + n - 1) // n)
+    p = np.full(n_blocks * n, -np.inf)
+    p[n - 1:n - 1 + m] = a
+    blocks = p.reshape(n_blocks, n)
+    prefix = np.maximum.accumulate(blocks, axis=1).ravel()
+    suffix = np.maximum.accumulate(blocks[:, ::-1], axis=1)[:, ::-1].ravel()
+    # the window of out[i] is p[i : i + n]: the suffix of one block and the prefix of the next
+    return np.maximum(suffix[:m], prefix[n - 1:n - 1 + m])
+
+
 def pulse_decay(y: np.ndarray, i_onset: int, pulse_end: int, pulse_max: float) -> int | None:
     """Index where the first pulse has decayed: the first sample from ``pulse_end`` on where
     the record's envelope (the largest abs(y) over the trailing PULSE_ENVELOPE_WINDOWS pulse
     lengths) is below PULSE_DECAY_FRACTION of the first pulse's peak ``pulse_max``; None if it
     never is (the record rings on, or builds up, to its end)."""
-    from scipy.ndimage import maximum_filter1d
-
     n_env = max(2, PULSE_ENVELOPE_WINDOWS * (pulse_end - i_onset))
     tail = np.abs(y[max(0, pulse_end - n_env + 1):])
     if not len(tail) or not pulse_max > 0:
         return None
-    # trailing window: the filter's window centred at i + (n_env - 1) // 2 ends at i
-    env = maximum_filter1d(tail, n_env, origin=(n_env - 1) // 2, mode="nearest")
+    env = trailing_max(tail, n_env)
     env = env[min(len(env), pulse_end - max(0, pulse_end - n_env + 1)):]
     below = np.nonzero(env < PULSE_DECAY_FRACTION * pulse_max)[0]
     return int(pulse_end + below[0]) if below.size else None
