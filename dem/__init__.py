@@ -14,3 +14,8 @@ reports).
 """
 
 __version__ = "0.1.0"
+
+# numba's cache out of an installed copy (labkit.numba_cache: the two packages install together)
+from labkit.numba_cache import keep_out_of_installed_package as _keep_numba_cache_out
+
+_keep_numba_cache_out(__file__)

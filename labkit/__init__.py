@@ -6,3 +6,7 @@ inclined wet granular layer". Layers: ``io`` (readers) -> ``reduce`` (onset, bas
 """
 
 __version__ = "0.1.0"
+
+from .numba_cache import keep_out_of_installed_package as _keep_numba_cache_out
+
+_keep_numba_cache_out(__file__)
