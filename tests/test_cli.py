@@ -171,6 +171,7 @@ def test_usage_error_is_exit_2():
     assert exc.value.code == 2
 
 
+@pytest.mark.slow
 def test_synth_then_report(tmp_path, capsys):
     camp = tmp_path / "c"
     assert main(["synth", "--out", str(camp), "--seed", "3", "--W-grid", "0.0069,0.01,0.02",
@@ -269,6 +270,7 @@ def _six_shot_campaign(root, theta_m_rows):
     return root
 
 
+@pytest.mark.slow
 def test_report_says_what_the_w_range_excludes(tmp_path, capsys):
     tm = [(0.0049, 66.0), (0.0049, 66.4), (0.01, 68.2), (0.01, 68.6), (0.02, 68.4), (0.02, 68.3)]
     root = _six_shot_campaign(tmp_path / "six", tm)
@@ -288,6 +290,7 @@ def test_report_says_what_the_w_range_excludes(tmp_path, capsys):
     assert "interpolated linearly" in cap.err
 
 
+@pytest.mark.slow
 def test_inconsistent_plateau_is_warned(tmp_path, capsys):
     # per-W means 66.2, 68.4, 68.35 with standard errors ~0.2: ~10 s.e. apart
     tm = [(0.0069, 66.0), (0.0069, 66.4), (0.0069, 66.2), (0.01, 68.2), (0.01, 68.6),

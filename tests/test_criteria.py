@@ -283,6 +283,7 @@ def test_bad_input_is_refused():
         newmark_displacement([1.0, np.nan], 1e-5, 1.0)
 
 
+@pytest.mark.slow
 def test_criteria_cli_json_on_a_newmark_campaign(tmp_path, capsys):
     assert main(["synth", "--out", str(tmp_path / "c"), "--seed", "3", "--pulse-ms", "0.25,1",
                  "--criterion", "newmark", "--critical-displacement-um", "0.01"]) == 0
@@ -443,6 +444,7 @@ def test_peak_or_time_course_rule():
     assert v["preferred"] is None and "not compared" in v["verdict"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("family, expect, at_least", [
     ("newmark", "time course", 10), ("peak", "peak", 7), ("newmark-1ms", None, 10)])
 def test_peak_or_time_course_on_campaigns_of_known_criterion(family, expect, at_least):

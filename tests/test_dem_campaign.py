@@ -138,6 +138,7 @@ def quick_campaign(tmp_path_factory):
     return out, summary
 
 
+@pytest.mark.slow
 def test_quick_campaign_is_read_by_labkit_like_a_lab_campaign(quick_campaign, tmp_path, capsys):
     from labkit.cli import main as labkit_main
 
@@ -239,6 +240,7 @@ def test_quick_campaign_is_read_by_labkit_like_a_lab_campaign(quick_campaign, tm
     assert (tmp_path / "drep" / "outcome_map.png").exists()
 
 
+@pytest.mark.slow
 def test_quick_campaign_resumes_without_rerunning_from_the_cli(quick_campaign, capsys, tmp_path):
     from dem.cli import main as dem_main
 
@@ -272,6 +274,7 @@ def test_quick_campaign_resumes_without_rerunning_from_the_cli(quick_campaign, c
     assert "theta_m: the tilt tests" in page and "Smoke-test preset" not in page
 
 
+@pytest.mark.slow
 def test_a_rerun_with_another_plan_is_refused_and_names_what_differs(quick_campaign, capsys,
                                                                      tmp_path):
     """A campaign folder resumes only its own plan: its layers and shots would otherwise be
@@ -293,6 +296,7 @@ def test_a_rerun_with_another_plan_is_refused_and_names_what_differs(quick_campa
     assert (out / "dem" / "plan.json").read_text() == plan_before
 
 
+@pytest.mark.slow
 def test_tilt_test_integrates_the_same_layer_with_another_dt(quick_campaign, tmp_path):
     """tilt_test(dt_fraction=) (benchmarks/tilt_convergence.py) runs the layer as poured with
     another time step: half the dt, twice the steps over the same angles."""
@@ -316,6 +320,7 @@ def test_tilt_test_integrates_the_same_layer_with_another_dt(quick_campaign, tmp
     assert steps[0] > 100 and dt[1] == pytest.approx(0.5 * dt[0], rel=1e-9)
 
 
+@pytest.mark.slow
 def test_a_shot_whose_baseline_is_never_quiet_holds_to_the_limit_and_says_so(quick_campaign,
                                                                              tmp_path, capsys):
     out, summary = quick_campaign

@@ -313,6 +313,7 @@ def test_a_conservative_bridge_books_no_dissipation(walls):
     assert np.linalg.norm(sim.state.x[1] - sim.state.x[0]) < D + sc.cohesion.rupture_distance_m
 
 
+@pytest.mark.slow
 def test_a_tilt_ends_at_its_max_deg():
     """A grain against the downslope wall cannot slip: the tilt runs to max_deg exactly
     (before, it stopped up to rate x every_s short of it: 24.983 of 25 deg)."""

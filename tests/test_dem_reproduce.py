@@ -293,6 +293,7 @@ def test_combining_beds_keeps_the_scatter_between_them():
     assert k_from_attenuation(same).components["beds"] == pytest.approx(0.0, abs=1e-12)
 
 
+@pytest.mark.slow
 def test_two_beds_end_to_end(small_preset, tmp_path):
     out = tmp_path / "two"
     s = reproduce(small_preset, out, n_workers=2, progress=False, report_dir=tmp_path / "rep",

@@ -5,6 +5,7 @@ non-finite samples says how to repair or exclude it."""
 import shutil
 
 import pandas as pd
+import pytest
 
 from labkit.analysis import analyse_campaign
 from labkit.cli import main
@@ -17,6 +18,7 @@ def _campaign(synth_campaign, tmp_path):
     return camp, truth
 
 
+@pytest.mark.slow
 def test_an_excluded_shot_is_said_and_left_out_of_every_fit_and_count(synth_campaign,
                                                                        tmp_path, capsys):
     camp, _ = _campaign(synth_campaign, tmp_path)

@@ -38,6 +38,7 @@ def test_a_safe_run_id_keeps_its_name():
     assert shot_file_name("x" * (SAFE_NAME_MAX + 1)) != "x" * (SAFE_NAME_MAX + 1) + ".png"
 
 
+@pytest.mark.slow
 def test_a_report_of_hostile_run_ids_writes_only_inside_out(synth_campaign, tmp_path):
     src, _ = synth_campaign
     root = tmp_path / "deep" / "deeper" / "camp"

@@ -20,7 +20,8 @@ def _copy(src, dst):
     return dst, pd.read_csv(dst / "runs.csv", dtype=str, keep_default_na=False)
 
 
-@pytest.mark.parametrize("how", ["rows removed", "files corrupt"])
+@pytest.mark.parametrize("how", ["rows removed",
+                                 pytest.param("files corrupt", marks=pytest.mark.slow)])
 def test_no_plateau_shot_writes_page_and_manifest(synth_campaign, tmp_path, capsys, how):
     root, runs = _copy(synth_campaign[0], tmp_path / "camp")
     plateau = runs["W"].astype(float) >= 0.0069

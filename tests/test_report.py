@@ -178,6 +178,7 @@ def test_per_shot_thickness_is_said_with_the_k_it_would_give(synth_campaign, tmp
     assert set(an.ingest.shots["thickness_mm"].astype(float)) == {25.0, 31.0}
 
 
+@pytest.mark.slow
 def test_per_shot_figures_in_parallel_are_the_serial_ones(synth_campaign, tmp_path):
     """Issue 23, item 7: the report draws its per-shot figures in worker processes for large
     campaigns; the files are the same, byte for byte, as one process draws them."""
@@ -196,6 +197,7 @@ def test_per_shot_figures_in_parallel_are_the_serial_ones(synth_campaign, tmp_pa
         assert (tmp_path / "one" / name).read_bytes() == (tmp_path / "two" / name).read_bytes()
 
 
+@pytest.mark.slow
 def test_a_plateau_without_spread_is_said_so(synth_campaign, tmp_path):
     """Issue 23, item 8: theta_m repeated five times at each W but all equal: the page says
     the repeats have no spread (it said "fewer than two water contents with repeated

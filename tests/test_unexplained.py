@@ -15,6 +15,7 @@ from labkit.analysis import analyse_campaign, unexplained_shots
 from labkit.cli import main
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("theta, outcome, why", [
     ("75", "crater", "a crater at 75 deg, at or above theta_m"),
     ("0", "collapse", "a collapse at 0 deg with alpha_peak"),
