@@ -411,6 +411,7 @@ def test_own_angle_fit_recovers_k_from_block_model_shots(rng):
     assert len(own_angle_fits(shots[:60], slip, g)) == 1
 
 
+@pytest.mark.slow
 def test_a_tap_below_the_slip_angle_leaves_the_layer_standing_as_its_control_does(
         quick_campaign, tmp_path, monkeypatch):
     """Issue 21, item 0: a shot touches the layer only through its projectile. A tap (the

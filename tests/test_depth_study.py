@@ -155,7 +155,6 @@ def small_study(tmp_path_factory):
     return preset, out, dem_main
 
 
-@pytest.mark.slow
 def test_a_small_depth_study_runs_through_both_clis(small_study, capsys):
     from distributed import LocalCluster
 
