@@ -444,9 +444,9 @@ def test_peak_or_time_course_rule():
     assert v["preferred"] is None and "not compared" in v["verdict"]
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("family, expect, at_least", [
     ("newmark", "time course", 10), ("peak", "peak", 7), ("newmark-1ms", None, 10)])
+@pytest.mark.slow
 def test_peak_or_time_course_on_campaigns_of_known_criterion(family, expect, at_least):
     """On campaigns of the independent generator with 60 shots (the benchmark's designs,
     tests/independent_campaigns.CRITERION_DESIGNS; 10 seeded campaigns each): under the
