@@ -100,7 +100,8 @@ def _sh(cmd: str, cwd: Path, env: dict, timeout: int = 1800) -> subprocess.Compl
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(shutil.which("git") is None, reason="git is not installed")
+@pytest.mark.skipif(shutil.which("git") is None or not (ROOT / ".git").exists(),
+                    reason="git is not installed, or this is not a git clone")
 @pytest.mark.parametrize("order", [("demo", "tests"), ("tests", "demo")])
 def test_the_quick_start_commands_work_in_a_fresh_clone_in_either_order(tmp_path, order):
     """The README's two commands, parsed from it, typed one after the other in a fresh clone
