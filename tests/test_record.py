@@ -1,9 +1,9 @@
 """The committed record of the simulated wet campaign (reports/dem_wet/) as a regression check
 that needs no simulation: what its pages say is what its tables give.
 
-- labkit's k from the shots, refitted from the committed shots.csv and theta_m.csv, is the k the
-  page and k.json quote, and the page says in words that the maximum-likelihood k lies outside
-  its own interval;
+- labkit's k from the shots, refitted from the committed shots.csv (each shot against its own
+  layer's slip angle), is the k the page and k.json quote, its maximum inside its interval;
+- the inclination alone is the preferred criterion, as statsmodels' probit fits it;
 - the campaign's design (issue 21, item 0): with k from the attenuation law, k alpha_peak / a_c
   runs from >= 10x below the block model's critical acceleration a_c to >= 3x above it;
 - the outcome against the distance below each layer's own slip angle, from runs.csv's notes.
@@ -35,6 +35,10 @@ def record():
 
 
 def test_the_records_k_from_the_shots_refits_from_its_tables(record):
+    """Read with --theta-m shot (each shot against its own layer's slip angle, runs.csv's
+    theta_m_deg; labkit 2026-12-22): the refit from shots.csv is k.json's, and its maximum lies
+    inside its own interval. Before issue 35 the interval came from a grid three decades
+    below 4 x the largest flip: '0.0216, 68 % interval 0.156-0.159', the maximum outside."""
     shots, theta_m, k = record
     wet = shots[(shots["W"] >= 0.0025) & (shots["W"] <= 0.02)]
     wet = wet[fit_mask(wet)]
@@ -43,19 +47,42 @@ def test_the_records_k_from_the_shots_refits_from_its_tables(record):
     out = set(man.loc[man["reason"].fillna("").str.contains("left out of the k fit"), "run_id"])
     assert len(out) == 8
     wet = wet[~wet["run_id"].isin(out)]
-    tm = theta_m_at(wet["W"].to_numpy(), theta_m_table(theta_m))[0]
+    # each shot's theta_m is its own layer's slip angle (runs.csv's notes say the same)
+    assert (wet["theta_m_deg"] - wet["slip_deg"]).abs().max() < 0.006
     fit = fit_k_from_shots(wet["alpha_peak_mps2"], wet["theta_deg"], wet["outcome"] == "collapse",
-                           tm)
+                           wet["theta_m_deg"].to_numpy())
     ks = k["k_shots"]
     assert fit.n == ks["n"] == 136
     assert fit.k == pytest.approx(ks["k"], rel=1e-6)
     assert (fit.k_low, fit.k_high) == pytest.approx((ks["k_low"], ks["k_high"]), rel=1e-6)
-    # the point value outside its own interval, and the page says so
-    assert not fit.k_low <= fit.k <= fit.k_high
-    note = interval_note(fit)
-    assert note and "lies outside its own 68% interval" in note
+    assert ks["bound"] == "two-sided" and ks["prior"] == "k uniform on (0, 1]"
+    assert fit.k_low <= fit.k <= fit.k_high
+    assert interval_note(fit) is None
     page = (REC / "labkit" / "index.html").read_text()
-    assert "lies outside its own 68% interval" in page
+    assert "lies outside its own" not in page
+
+
+def test_the_record_is_explained_by_the_inclination_alone(record):
+    """The committed criteria.json: the inclination alone (each shot's distance below its own
+    layer's slip angle) is preferred, and its fit is statsmodels' probit on the committed
+    criteria_shots.csv (log L to 1e-6; issue 35 measured -ln L 14.5 on 144 shots, here 136
+    with the 8 the block model cannot explain left out); every pulse criterion's AIC lies
+    more than 50 above it."""
+    sm = pytest.importorskip("statsmodels.api")
+    import numpy as np
+
+    cj = json.loads((REC / "labkit" / "criteria.json").read_text())
+    assert cj["preferred"] == "angle" and cj["selection"]["pulse_matters"] is False
+    per = pd.read_csv(REC / "labkit" / "criteria_shots.csv")
+    y = (per["outcome"] == "collapse").to_numpy(float)
+    d = (per["theta_deg"] - per["theta_m_deg"]).to_numpy()
+    res = sm.Probit(y, np.column_stack([np.ones_like(d), d])).fit(disp=0, method="newton",
+                                                                  tol=1e-12)
+    ang = cj["criteria"]["angle"]
+    assert ang["loglik"] == pytest.approx(res.llf, abs=1e-6)
+    assert ang["threshold"] == pytest.approx(res.params[0] / res.params[1], rel=1e-5)
+    for name in ("peak", "newmark", "impulse", "arias"):
+        assert cj["criteria"][name]["aic"] - ang["aic"] > 50
 
 
 def test_the_shots_straddle_the_block_models_boundary_with_k_from_the_law(record):
