@@ -347,3 +347,40 @@ def criteria_figure(shots: pd.DataFrame, slides_m, theta_m_deg: float, k_peak: f
         ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=3, fontsize=7,
                   frameon=False)
     return fig
+
+
+def angle_figure(below_deg, collapse, delta_deg: float, s_deg: float, level_text: str = ""):
+    """The inclination alone (issue 35): each shot's outcome against its distance below its
+    own theta_m, theta_m - theta [deg] (collapses at 1, craters at 0, spread a little so that
+    repeats show), the fraction that collapsed in bins of 0.5 deg, and the fitted
+    P(collapse) = Phi((delta - (theta_m - theta)) / s)."""
+    from scipy import special
+
+    x = np.asarray(below_deg, float)
+    y = np.asarray(collapse, bool)
+    fig, ax = plt.subplots(figsize=(6.4, 3.6), constrained_layout=True)
+    rng = np.random.default_rng(0)  # a fixed spread, the same figure every time
+    jit = rng.uniform(-0.03, 0.03, x.size)
+    ax.scatter(x[~y], 0.0 + jit[~y], s=18, **CLASS_STYLE["crater"])
+    ax.scatter(x[y], 1.0 + jit[y], s=18, **CLASS_STYLE["collapse"])
+    if x.size:
+        edges = np.arange(np.floor(x.min() * 2) / 2, x.max() + 0.5, 0.5)
+        idx = np.digitize(x, edges)
+        mids, frac = [], []
+        for i in np.unique(idx):
+            sel = idx == i
+            if sel.sum() >= 2:
+                mids.append(float(x[sel].mean()))
+                frac.append(float(y[sel].mean()))
+        ax.plot(mids, frac, "s", color="0.4", ms=5, label="fraction collapsed (0.5 deg bins)")
+        grid = np.linspace(min(x.min(), 0.0) - 0.2, x.max() + 0.2, 300)
+        if np.isfinite(delta_deg) and s_deg > 0:
+            ax.plot(grid, special.ndtr((delta_deg - grid) / s_deg), "k-", lw=1.2,
+                    label=f"angle: delta = {delta_deg:.3g} deg, s = {s_deg:.2g} deg"
+                    + (f" ({level_text})" if level_text else ""))
+    ax.set_xlabel(r"distance below the shot's own $\theta_m$, $\theta_m - \theta$ [deg]")
+    ax.set_ylabel("collapse (1) or crater (0)")
+    ax.set_ylim(-0.1, 1.1)
+    ax.set_title("the inclination alone, whatever the pulse", fontsize=9)
+    ax.legend(loc="upper right", fontsize=7, frameon=False)
+    return fig

@@ -26,6 +26,7 @@ from .analysis import Analysis, json_safe, k_shots_text, prior_text, separating_
 from .atomic import atomic_write_text
 from .figures import (
     alpha_theta_diagram,
+    angle_figure,
     criteria_figure,
     save_figure,
     shot_figures,
@@ -308,6 +309,10 @@ def write_report(a: Analysis, out_dir, *, title: str | None = None, command: str
     fit_text += f" Interval: {html.escape(fit.interval_method)}."
     if (said := prior_text(fit, full=False)) is not None:
         fit_text += " " + html.escape(said)
+    tm_said = (f"each shot's own &theta;<sub>m</sub> (their mean {fit.theta_m_deg:.2f} deg)"
+               if fit.theta_m_per_shot else f"&theta;<sub>m</sub> = {fit.theta_m_deg:.2f} deg")
+    tm_over = (" and over &theta;<sub>m</sub> (its standard error)"
+               if fit.interval_over_theta_m else "")
     sens = (fit.prior_sensitivity or {}).get("alternatives") or []
     sens_html = ""
     if sens:
@@ -444,10 +449,10 @@ enters the boundary, not k.</p>
 <h3>k from the shots alone</h3>
 <p class="{fit_box}">{fit_text}</p>{agree}
 <p>Model: P(collapse) = &Phi;((k &alpha;<sub>peak</sub> &minus; g (cos &theta; &minus; sin &theta; / tan &theta;<sub>m</sub>)) / s),
-&theta;<sub>m</sub> = {fit.theta_m_deg:.2f} deg. Where the likelihood has a maximum, k and s are
+{tm_said}. Where the likelihood has a maximum, k and s are
 fitted by maximum likelihood (lmfit). The interval of k comes from the likelihood integrated
 over the scatter s (uniform prior on (0, s<sub>max</sub>], s<sub>max</sub> the largest margin
-among the shots) and over &theta;<sub>m</sub> (its standard error), with k uniform on (0, 1]
+among the shots){tm_over}, with k uniform on (0, 1]
 (k is the fraction of the sensor's acceleration the layer takes), on a grid that runs from where
 the likelihood stops changing with k to twice the prior's top: central where the shots bound k
 on both sides, one-sided ("k &lt; ...") where the likelihood at k &rarr; 0, the inclination alone,
@@ -570,6 +575,17 @@ def _criteria_section(a: Analysis, out: Path):
                     "&theta;, with the fitted D<sub>c</sub> (where D<sub>c</sub> lies below the "
                     "axis, any slide collapses: the peak criterion's limit); shots that do not "
                     "slide at all are drawn in the grey band at the bottom.</figcaption></figure></div>")
+    ang = crit.get("angle", {})
+    if ang.get("status") in ("fit", "separated") and len(a.fit_shots):
+        below = np.broadcast_to(np.asarray(tm, float), len(shots)) - shots["theta_deg"].to_numpy()
+        f5 = save_figure(angle_figure(below, (shots["outcome"] == "collapse").to_numpy(),
+                                      ang["threshold"], ang["s_deg"]), out / "criteria_angle")
+        fig_html += (f"<div class='fig'><figure><img src='data:image/png;base64,"
+                     f"{_png_b64(f5)}' alt='the inclination alone'><figcaption>The "
+                     "inclination alone: each shot's outcome against its distance below its own "
+                     "&theta;<sub>m</sub> (the fit's), the fraction that collapsed in 0.5 deg "
+                     "bins, and the fitted P(collapse) = &Phi;((&delta; &minus; (&theta;<sub>m</sub>"
+                     " &minus; &theta;)) / s).</figcaption></figure></div>")
     d0, d1 = cmp["durations_s"]
     dur = (f"Pulse durations (full width at half the peak) {d0 * 1e3:.3g} - {d1 * 1e3:.3g} ms."
            if np.isfinite(d0) else "")
