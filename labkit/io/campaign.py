@@ -152,6 +152,51 @@ def _sniff_separator(header_line: str, fields: list[str]) -> str | None:
     return best
 
 
+def _split_header(line: str, sep: str) -> list[str]:
+    return next(csv.reader([line], delimiter=sep), [])
+
+
+def _csv_records(path: Path, text: str, sep: str, n_columns: int):
+    """``(line, row)`` of each record of a CSV text, ``line`` the 1-based line it starts on.
+
+    A quoted cell may hold a line break (a spreadsheet writes one for a note on two lines), but
+    a quote left open swallows every row after it into one cell: a cell whose lines would
+    themselves be rows of the table, or one that runs to the end of the file, is refused with
+    the line where its quote opened."""
+    reader = csv.reader(io.StringIO(text), delimiter=sep)
+    out = []
+    start = 1
+    while True:
+        try:
+            row = next(reader)
+        except StopIteration:
+            break
+        except csv.Error as exc:  # e.g. a cell longer than the csv module's 128 KiB limit
+            raise InputError(path, f"cannot read the row that starts here ({exc}): a quote "
+                             "opened on this line and never closed? Close it (a quote inside "
+                             'a cell is written twice: "")', row=start) from None
+        end = reader.line_num
+        if end > start:
+            for j, cell in enumerate(row):
+                if "\n" not in cell:
+                    continue
+                inner = cell.split("\n")[1:]
+                rowlike = [k for k, ln in enumerate(inner)
+                           if len(_split_header(ln, sep)) >= n_columns > 1]
+                unclosed = text.count('"') % 2 == 1  # (a quote in a cell is doubled)
+                if rowlike or unclosed:
+                    first = start + 1 + (rowlike[0] if rowlike else 0)
+                    raise InputError(
+                        path, f"a quoted cell (column {j + 1}) opens on this line and is not "
+                        f"closed on it: it runs to line {end} and swallows "
+                        f"{end - start} line(s) that would be rows of their own, from line "
+                        f"{first} ({inner[rowlike[0] if rowlike else 0][:60]!r}); close the "
+                        'quote (a quote inside a cell is written twice: "")', row=start)
+        out.append((start, row))
+        start = end + 1
+    return out
+
+
 def _read_table(path: Path, name: str):
     if not path.exists():
         raise InputError(path, f"missing; expected the {name} table "
@@ -173,9 +218,10 @@ def _read_table(path: Path, name: str):
                          "',', ';' or a tab as the separator it names none of the columns "
                          f"{required} (found {seen}); expected e.g. "
                          f"'{','.join(required)}'", row=header_idx + 1)
-    rows = [r for r in csv.reader(io.StringIO(text), delimiter=sep)]
-    # blank lines are allowed anywhere; keep line numbers right
-    numbered = [(i + 1, r) for i, r in enumerate(rows) if any(c.strip() for c in r)]
+    # blank lines are allowed anywhere, and a quoted cell may span lines: each row keeps the
+    # line it starts on
+    numbered = [(ln, r) for ln, r in _csv_records(path, text, sep, len(_split_header(
+        lines_all[header_idx], sep))) if any(c.strip() for c in r)]
     header_line, header = numbered[0]
     data = [r for _, r in numbered[1:]]
     lines = [ln for ln, _ in numbered[1:]]
