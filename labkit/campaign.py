@@ -236,7 +236,8 @@ def _read_one(root: Path, rel: str, setup, roots=None):
                          "is self-contained: keep its waveforms inside its folder, or name "
                          "their folder with --data-root", display=rel)
     st = read_waveform(path, accel_unit=setup.accel_unit, time_unit=setup.time_unit,
-                       sensitivity_mV_per_mps2=setup.sensitivity_mV_per_mps2)
+                       sensitivity_mV_per_mps2=setup.sensitivity_mV_per_mps2,
+                       channel=setup.channel)
     if len(st) != 1:
         raise InputError(path, f"holds {len(st)} traces; expected one per shot")
     tr = st[0]

@@ -223,6 +223,9 @@ def _add_pick(s):
                    help="time unit when the header does not say (default s)")
     s.add_argument("--sensitivity-mv-per-mps2", type=_positive(">0", "mV/(m/s2)"), default=None,
                    help="sensor sensitivity [mV/(m/s2)] for voltage samples")
+    s.add_argument("--channel", default=None, metavar="NAME",
+                   help="the acceleration column (or ObsPy channel code) to read where a file "
+                        "holds several, e.g. acc_z or 'Channel B'")
     s.add_argument("--polarity", choices=["negative", "positive", "any"], default="negative",
                    help="expected sign of the impact spike (default negative)")
     _reduction_args(s)
@@ -427,7 +430,8 @@ def _cmd_pick(a) -> int:
             continue
         try:
             st = read_waveform(path, accel_unit=a.unit, time_unit=a.time_unit,
-                               sensitivity_mV_per_mps2=a.sensitivity_mv_per_mps2)
+                               sensitivity_mV_per_mps2=a.sensitivity_mv_per_mps2,
+                               channel=a.channel)
         except LabkitError as exc:
             docs.append({"file": path, "error": str(exc)})
             n_bad += 1

@@ -80,3 +80,74 @@ def test_a_note_on_two_lines_is_read_and_later_lines_keep_their_numbers(camp, tm
     shots = pd.read_csv(out / "shots.csv", keep_default_na=False)
     rid = lines[10].split(",")[0]
     assert shots.set_index("run_id").loc[rid, "notes"] == "synthetic, sensor\nre-glued"
+
+
+# -- item 2: the first acceleration-like column was taken -------------------------------------
+
+def _csv_waveform(camp):
+    """A run whose waveform is a plain time_s,accel_mps2 CSV: (run_id, its path)."""
+    runs = pd.read_csv(camp / "runs.csv", dtype=str, keep_default_na=False)
+    r = runs[runs.waveform.str.fullmatch(r"waveforms/S\d+\.csv")].iloc[0]
+    return r.run_id, camp / r.waveform
+
+
+def _three_axes(path):
+    """Rewrite a time_s,accel_mps2 file as acc_x, acc_y, acc_z with the shot on acc_z."""
+    t, a = pd.read_csv(path).to_numpy().T
+    pd.DataFrame({"time_s": t, "acc_x [m/s^2]": a / 10, "acc_y [m/s^2]": a / 20,
+                  "acc_z [m/s^2]": a}).to_csv(path, index=False, float_format="%.9g")
+
+
+def _alpha(out, rid):
+    shots = pd.read_csv(out / "shots.csv", dtype={"run_id": str})
+    return float(shots.set_index("run_id").loc[rid, "alpha_peak_mps2"])
+
+
+@pytest.mark.parametrize("header", ["axes", "trigger"])
+def test_several_acceleration_columns_are_an_error_that_names_them(camp, tmp_path, header):
+    """Before: `time_s,acc_x [m/s^2],acc_y [m/s^2],acc_z [m/s^2]` was read as acc_x (alpha
+    1.17 instead of 11.67), `time_s,Channel A [V],Channel B [m/s^2]` read the trigger."""
+    rid, path = _csv_waveform(camp)
+    ref = tmp_path / "ref"
+    main(["ingest", str(camp), "--out", str(ref), "--quiet"])
+    truth = _alpha(ref, rid)
+    if header == "axes":
+        _three_axes(path)
+        names, key = "['acc_x [m/s^2]', 'acc_y [m/s^2]', 'acc_z [m/s^2]']", "acc_z"
+    else:
+        t, a = pd.read_csv(path).to_numpy().T
+        trig = (t > t[len(t) // 3]) * 5.0
+        pd.DataFrame({"time_s": t, "Channel A [V]": trig, "Channel B [m/s^2]": a}).to_csv(
+            path, index=False, float_format="%.9g")
+        names, key = "['Channel A [V]', 'Channel B [m/s^2]']", "Channel B"
+    out = tmp_path / "out"
+    assert main(["ingest", str(camp), "--out", str(out), "--quiet"]) == 1
+    m = _manifest(out).set_index("run_id")
+    assert m.loc[rid, "status"] == "rejected"
+    assert f"could be the acceleration: {names}" in m.loc[rid, "reason"]
+    assert "accelerometer.channel" in m.loc[rid, "reason"]
+    # the campaign key chooses one; every other lab CSV of the campaign must have it too
+    toml = camp / "campaign.toml"
+    toml.write_text(toml.read_text().replace("[accelerometer]",
+                                             f'[accelerometer]\nchannel = "{key}"'))
+    main(["ingest", str(camp), "--out", str(out), "--quiet"])
+    m = _manifest(out).set_index("run_id")
+    assert m.loc[rid, "status"] == "accepted"
+    assert _alpha(out, rid) == pytest.approx(truth, rel=1e-6)
+    others = m[(m.kind == "waveform") & m.input.str.endswith(".csv") & (m.index != rid)]
+    assert len(others) and (others.status == "rejected").all()
+    assert f"no column named '{key}' (accelerometer.channel)" in others.reason.iloc[0]
+
+
+def test_pick_reads_the_channel_it_is_told(camp, capsys):
+    _, path = _csv_waveform(camp)
+    _three_axes(path)
+    assert main(["pick", str(path), "--json"]) == 2
+    assert "3 columns could be the acceleration" in capsys.readouterr().err
+    assert main(["pick", str(path), "--channel", "acc_z [m/s^2]", "--json"]) == 0
+    z = capsys.readouterr().out
+    assert main(["pick", str(path), "--channel", "acc_x", "--json"]) == 0
+    x = capsys.readouterr().out
+    import json
+    assert json.loads(z)["alpha_peak_mps2"] == pytest.approx(
+        10 * json.loads(x)["alpha_peak_mps2"], rel=1e-4)

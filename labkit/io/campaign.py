@@ -53,6 +53,7 @@ class Setup:
     sensitivity_mV_per_mps2: float | None = None
     polarity: int = -1
     clip_level_mps2: float | None = None
+    channel: str | None = None
     reduction: dict = field(default_factory=dict)
     name: str = ""
 
@@ -112,6 +113,7 @@ def read_setup(path) -> tuple[Setup, dict]:
         sensitivity_mV_per_mps2=a.get("sensitivity_mV_per_mps2"),
         polarity=-1 if a.get("polarity", "negative") == "negative" else 1,
         clip_level_mps2=a.get("clip_level_mps2"),
+        channel=a.get("channel"),
         reduction=dict(doc.get("reduction", {})),
         name=doc.get("campaign", {}).get("name", path.parent.name),
     )

@@ -125,8 +125,42 @@ def _looks_numeric(s: str) -> bool:
         return False
 
 
-def sniff_lab_csv(path, head: bytes | None = None) -> CsvLayout:
-    """Find the header row, separator, decimal mark, columns and units of a lab CSV."""
+def _bare_name(name: str) -> str:
+    """A column name without its unit: ``acc_z [m/s^2]`` -> ``acc_z``."""
+    return _UNIT_BRACKET.sub("", name).strip().lower()
+
+
+def _accel_column(path, fields: list[str], t_idx: int, channel: str | None,
+                  line: int) -> int | None:
+    """The acceleration column of a header: the one named ``channel`` (with or without its
+    unit), else the only column named like an acceleration; several such columns (``acc_x``,
+    ``acc_y``, ``acc_z``; ``Channel A``, ``Channel B``) are an error that names them."""
+    if channel is not None:
+        want = channel.strip().lower()
+        hits = [j for j, f in enumerate(fields) if j != t_idx
+                and (f.strip().lower() == want or _bare_name(f) == _bare_name(want))]
+        if len(hits) == 1:
+            return hits[0]
+        others = [f for j, f in enumerate(fields) if j != t_idx]
+        raise InputError(path, f"{'no' if not hits else 'more than one'} column named "
+                         f"{channel!r} (accelerometer.channel); the header's columns besides "
+                         f"time are {others}", row=line, field=channel)
+    cands = [j for j, f in enumerate(fields) if j != t_idx and _ACCEL_NAME.match(f)]
+    if len(cands) > 1:
+        names = [fields[j] for j in cands]
+        raise InputError(path, f"{len(cands)} columns could be the acceleration: {names}; "
+                         "name the one to read (the vertical axis, the container's "
+                         "accelerometer) with accelerometer.channel in campaign.toml (e.g. "
+                         f"channel = {_UNIT_BRACKET.sub('', names[-1]).strip()!r}; "
+                         "--channel for labkit pick)",
+                         row=line)
+    return cands[0] if cands else None
+
+
+def sniff_lab_csv(path, head: bytes | None = None, channel: str | None = None) -> CsvLayout:
+    """Find the header row, separator, decimal mark, columns and units of a lab CSV.
+
+    ``channel``: the name of the acceleration column to read, where a file has several."""
     path = Path(path)
     if head is None:
         with open(path, "rb") as fh:
@@ -144,10 +178,10 @@ def sniff_lab_csv(path, head: bytes | None = None) -> CsvLayout:
                 continue
             fields = _split(line, sep)
             t_idx = next((j for j, f in enumerate(fields) if _TIME_NAME.match(f)), None)
-            a_idx = next((j for j, f in enumerate(fields)
-                          if j != t_idx and _ACCEL_NAME.match(f)), None)
-            if t_idx is None or a_idx is None:
+            if t_idx is None or not any(j != t_idx and _ACCEL_NAME.match(f)
+                                        for j, f in enumerate(fields)):
                 continue
+            a_idx = _accel_column(path, fields, t_idx, channel, i + 1)
             t_unit = _unit_from_name(fields[t_idx], "time")
             a_unit = _unit_from_name(fields[a_idx], "accel")
             data_i = i + 1
@@ -199,7 +233,8 @@ def _first_bad_line(path, layout: CsvLayout, col: int) -> tuple[int, str] | None
 
 
 def read_lab_csv(path, *, accel_unit: str | None = None, time_unit: str | None = None,
-                 sensitivity_mV_per_mps2: float | None = None) -> Trace:
+                 sensitivity_mV_per_mps2: float | None = None,
+                 channel: str | None = None) -> Trace:
     """Read a lab CSV export into an ObsPy Trace in m/s2.
 
     Parameters
@@ -213,6 +248,10 @@ def read_lab_csv(path, *, accel_unit: str | None = None, time_unit: str | None =
         Unit of the time column when the file does not say (``s``, ``ms``, ``us``).
     sensitivity_mV_per_mps2 : float, optional
         Sensor sensitivity [mV/(m/s2)], needed when samples are voltages.
+    channel : str, optional
+        Name of the acceleration column to read (with or without its unit: ``acc_z``,
+        ``Channel B``). Required where the header names several acceleration-like columns;
+        when given, a file without that column is an error.
 
     Returns
     -------
@@ -230,7 +269,7 @@ def read_lab_csv(path, *, accel_unit: str | None = None, time_unit: str | None =
     path = Path(path)
     with open(path, "rb") as fh:
         head = fh.read(HEAD_BYTES)
-    layout = sniff_lab_csv(path, head)
+    layout = sniff_lab_csv(path, head, channel=channel)
     t_unit = layout.time_unit or time_unit
     a_unit = layout.accel_unit or accel_unit
     if t_unit is None:

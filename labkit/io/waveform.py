@@ -18,7 +18,8 @@ LAB_CSV_SUFFIXES = {".csv", ".txt", ".tsv", ".dat"}
 
 
 def read_waveform(path, *, accel_unit: str | None = None, time_unit: str | None = None,
-                  sensitivity_mV_per_mps2: float | None = None) -> Stream:
+                  sensitivity_mV_per_mps2: float | None = None,
+                  channel: str | None = None) -> Stream:
     """Read a waveform file into a Stream of Traces whose samples are in m/s2.
 
     Parameters
@@ -30,6 +31,9 @@ def read_waveform(path, *, accel_unit: str | None = None, time_unit: str | None 
         Defaults for lab CSVs whose header does not give units (see
         :func:`labkit.io.labcsv.read_lab_csv`). ObsPy formats are taken to hold m/s2 after
         ``stats.calib`` is applied.
+    channel : str, optional
+        The acceleration channel to read where a file holds several: a lab CSV's column name
+        (with or without its unit), an ObsPy trace's channel code (``stats.channel``).
 
     Returns
     -------
@@ -47,7 +51,8 @@ def read_waveform(path, *, accel_unit: str | None = None, time_unit: str | None 
         from .labcsv import read_lab_csv  # pandas, only for lab CSVs
 
         return Stream([read_lab_csv(path, accel_unit=accel_unit, time_unit=time_unit,
-                                    sensitivity_mV_per_mps2=sensitivity_mV_per_mps2)])
+                                    sensitivity_mV_per_mps2=sensitivity_mV_per_mps2,
+                                    channel=channel)])
     if path.stat().st_size == 0:
         raise InputError(path, "empty file; expected a waveform")
     try:
@@ -58,6 +63,13 @@ def read_waveform(path, *, accel_unit: str | None = None, time_unit: str | None 
         raise InputError(path, f"ObsPy could not read it: {type(exc).__name__}: {exc}") from None
     if len(st) == 0:
         raise InputError(path, "ObsPy read no trace from it")
+    if channel is not None and len(st) > 1:
+        codes = [tr.stats.channel for tr in st]
+        chosen = Stream([tr for tr in st if tr.stats.channel.lower() == channel.lower()])
+        if len(chosen) == 0:
+            raise InputError(path, f"no trace of channel {channel!r} (accelerometer.channel); "
+                             f"its traces' channels are {codes}")
+        st = chosen
     fmt = getattr(st[0].stats, "_format", "OBSPY")
     for tr in st:
         calib = float(getattr(tr.stats, "calib", 1.0) or 1.0)
