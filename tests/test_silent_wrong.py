@@ -151,3 +151,66 @@ def test_pick_reads_the_channel_it_is_told(camp, capsys):
     import json
     assert json.loads(z)["alpha_peak_mps2"] == pytest.approx(
         10 * json.loads(x)["alpha_peak_mps2"], rel=1e-4)
+
+
+# -- item 3: ObsPy read waveform paths as glob patterns ---------------------------------------
+
+def _scale_mseed(path, factor):
+    from obspy import read
+
+    st = read(str(path))  # (a plain name here: this test's own files)
+    st[0].data = (st[0].data * factor).astype(st[0].data.dtype)
+    st.write(str(path), format="MSEED")
+
+
+def test_a_campaign_folder_with_brackets_reads_its_own_miniseed_files(synth_campaign, tmp_path):
+    """Before: in `camp [t]` beside `camp t`, a shot's alpha came from `camp t/waveforms/...`
+    (outside the campaign) while shots.csv recorded the intended file's SHA-256; in `camp [wet]`
+    every miniSEED shot was rejected."""
+    src, _ = synth_campaign
+    ours, other = tmp_path / "camp [t]", tmp_path / "camp t"
+    shutil.copytree(src, ours)
+    shutil.copytree(src, other)
+    mseed = sorted(p.name for p in (other / "waveforms").glob("*.mseed"))
+    assert mseed
+    for name in mseed:
+        _scale_mseed(other / "waveforms" / name, 2.0)
+    ref = tmp_path / "ref"
+    main(["ingest", str(src), "--out", str(ref), "--quiet"])
+    out = tmp_path / "out"
+    main(["ingest", str(ours), "--out", str(out), "--quiet"])
+    a = pd.read_csv(ref / "shots.csv").set_index("run_id")
+    b = pd.read_csv(out / "shots.csv").set_index("run_id")
+    m = _manifest(out)
+    assert not (m.status == "rejected").any()
+    is_mseed = b.waveform.str.endswith(".mseed")
+    assert is_mseed.sum() == len(mseed)
+    assert b.alpha_peak_mps2.to_dict() == pytest.approx(a.alpha_peak_mps2.to_dict(), rel=1e-9)
+    assert (b.sha256 == a.sha256).all()
+    # and a folder whose brackets match nothing at all
+    wet = tmp_path / "camp [wet]"
+    shutil.copytree(src, wet)
+    assert main(["ingest", str(wet), "--out", str(tmp_path / "wet"), "--quiet"]) == 0
+
+
+def test_a_bracketed_file_name_does_not_read_a_symbolic_link_out_of_the_campaign(camp,
+                                                                                 tmp_path):
+    """Before: `waveforms/X[1].mseed` read `waveforms/X1.mseed`, a link out of the campaign,
+    past the self-contained check."""
+    runs = pd.read_csv(camp / "runs.csv", dtype=str, keep_default_na=False)
+    i = int(runs.index[runs.waveform.str.endswith(".mseed")][0])
+    rid, rel = runs.loc[i, "run_id"], runs.loc[i, "waveform"]
+    ref = tmp_path / "ref"
+    main(["ingest", str(camp), "--out", str(ref), "--quiet"])
+    outside = tmp_path / "elsewhere.mseed"
+    shutil.copy(camp / rel, outside)
+    _scale_mseed(outside, 3.0)
+    (camp / rel).rename(camp / "waveforms" / "X[1].mseed")
+    (camp / "waveforms" / "X1.mseed").symlink_to(outside)
+    runs.loc[i, "waveform"] = "waveforms/X[1].mseed"
+    runs.to_csv(camp / "runs.csv", index=False)
+    out = tmp_path / "out"
+    main(["ingest", str(camp), "--out", str(out), "--quiet"])
+    m = _manifest(out).set_index("input")
+    assert m.loc["waveforms/X[1].mseed", "status"] == "accepted"
+    assert _alpha(out, rid) == pytest.approx(_alpha(ref, rid), rel=1e-9)

@@ -56,9 +56,13 @@ def read_waveform(path, *, accel_unit: str | None = None, time_unit: str | None 
     if path.stat().st_size == 0:
         raise InputError(path, "empty file; expected a waveform")
     try:
-        st = read(str(path))
-    except TypeError as exc:  # ObsPy: "Unknown format for file ..."
-        raise InputError(path, f"not a lab CSV and not a format ObsPy reads ({exc})") from None
+        # ObsPy is given the open file, never the name: a name is a glob pattern to it, and
+        # 'camp [t]/x.mseed' or 'X[1].mseed' would read other files (outside the campaign)
+        with open(path, "rb") as fh:
+            st = read(fh)
+    except TypeError:  # ObsPy: "Unknown format for file <its temporary copy>"
+        raise InputError(path, "not a lab CSV and not a format ObsPy reads (ObsPy: unknown "
+                         "format)") from None
     except Exception as exc:  # noqa: BLE001 - a corrupt file may raise anything inside ObsPy
         raise InputError(path, f"ObsPy could not read it: {type(exc).__name__}: {exc}") from None
     if len(st) == 0:
