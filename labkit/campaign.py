@@ -93,6 +93,33 @@ def water_content_notes(runs: pd.DataFrame) -> list[str]:
     return out
 
 
+#: Angles the run sheet and theta_m.csv are checked against [deg]: where every angle of a
+#: table lies at or below pi/2 (1.5708, written as 1.6 with its rounding), the table most
+#: likely holds radians; a granular layer's theta_m is 20 to 90 deg (its angle of repose and
+#: above), and a campaign tilts its layer up to about theta_m.
+RADIANS_MAX = 1.6
+
+
+def angle_unit_notes(runs: pd.DataFrame, theta_m: pd.DataFrame) -> list[str]:
+    """Notes on angles written in radians: every theta_deg of the run sheet, or every
+    theta_m_deg of theta_m.csv, at or below :data:`RADIANS_MAX` with one above 0."""
+    out = []
+    for name, df, col, what in ((RUNS_FILE, runs, "theta_deg", "the inclinations"),
+                                (THETA_M_FILE, theta_m, "theta_m_deg",
+                                 "the angles of maximal stability (20 to 90 deg for a "
+                                 "granular layer)")):
+        if df is None or col not in df or not len(df):
+            continue
+        v = pd.to_numeric(df[col], errors="coerce").dropna()
+        if len(v) and v.max() > 0 and v.max() <= RADIANS_MAX:
+            out.append(f"every {col} in {name} is between {v.min():g} and {v.max():g}: "
+                       f"did you write them in radians? {col} holds {what} in degrees "
+                       f"({v.max():g} rad would be "
+                       f"{np.degrees(v.max()):.4g} deg); the phase diagram and k read them as "
+                       "degrees")
+    return out
+
+
 def _manifest_row(input_, kind, status, reason="", run_id="", line=None):
     return {"input": str(input_), "kind": kind, "run_id": run_id,
             "line": "" if line is None else int(line), "status": status, "reason": reason}
@@ -210,7 +237,7 @@ def ingest_campaign(root, *, reduction: dict | None = None, progress: bool = Tru
                                           "not referenced by runs.csv"))
     shots = pd.DataFrame(rows, columns=SHOT_COLUMNS)
     theta_m = camp.theta_m[["W", "theta_m_deg"]].copy()
-    notes = water_content_notes(camp.runs)
+    notes = water_content_notes(camp.runs) + angle_unit_notes(camp.runs, camp.theta_m)
     return IngestResult(camp, shots, pd.DataFrame(manifest, columns=MANIFEST_COLUMNS),
                         theta_m, params, examples, notes=notes, pulses=pulses)
 

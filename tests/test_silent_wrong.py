@@ -214,3 +214,30 @@ def test_a_bracketed_file_name_does_not_read_a_symbolic_link_out_of_the_campaign
     m = _manifest(out).set_index("input")
     assert m.loc["waveforms/X[1].mseed", "status"] == "accepted"
     assert _alpha(out, rid) == pytest.approx(_alpha(ref, rid), rel=1e-9)
+
+
+# -- item 4: theta written in radians ---------------------------------------------------------
+
+def test_angles_in_radians_are_said(camp, tmp_path, capsys):
+    """Before: theta_deg and theta_m_deg in radians gave a k far from the truth, exit 0, and
+    notes of "a collapse at 1.19 deg" with no hint."""
+    import numpy as np
+
+    runs = pd.read_csv(camp / "runs.csv", dtype=str, keep_default_na=False)
+    runs["theta_deg"] = [f"{np.radians(float(x)):.4f}" for x in runs.theta_deg]
+    runs.to_csv(camp / "runs.csv", index=False)
+    th = pd.read_csv(camp / "theta_m.csv")
+    th["theta_m_deg"] = np.radians(th.theta_m_deg).round(4)
+    th.to_csv(camp / "theta_m.csv", index=False)
+    assert main(["ingest", str(camp), "--out", str(tmp_path / "out"), "--quiet"]) == 0
+    err = capsys.readouterr().err
+    for col, name in (("theta_deg", "runs.csv"), ("theta_m_deg", "theta_m.csv")):
+        assert f"warning: every {col} in {name} is between" in err
+    assert err.count("did you write them in radians?") == 2
+
+
+def test_angles_in_degrees_are_not_called_radians(camp):
+    from labkit.campaign import ingest_campaign
+
+    ing = ingest_campaign(camp, progress=False)
+    assert not any("radians" in n for n in ing.notes)
