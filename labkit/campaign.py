@@ -32,7 +32,7 @@ from .io.waveform import read_waveform
 from .model.criteria import pulse_features
 from .reduce import ReductionParams, _time_column_name, params_from_setup, reduce_trace
 
-__all__ = ["IngestResult", "ingest_campaign", "write_ingest", "SHOT_COLUMNS",
+__all__ = ["IngestResult", "ingest_campaign", "write_ingest", "check_out_dir", "SHOT_COLUMNS",
            "MANIFEST_COLUMNS", "PARALLEL_MIN_SHOTS"]
 
 SHOT_COLUMNS = ["run_id", "W", "theta_deg", "outcome", "waveform", "thickness_mm", "speed_mps",
@@ -388,12 +388,27 @@ def _csv_text(df: pd.DataFrame) -> str:
     return buf.getvalue()
 
 
+def check_out_dir(out_dir, campaign_root, option: str = "--out") -> Path:
+    """Refuse an output folder that is the campaign folder or lies inside it: outputs share
+    names with raw files (theta_m.csv, manifest.csv), and a campaign's raw files are never
+    written. Returns ``out_dir`` as a Path."""
+    out = Path(out_dir)
+    real, root = out.resolve(), Path(campaign_root).resolve()
+    if real == root or root in real.parents:
+        where = "is the campaign folder" if real == root else "lies inside the campaign folder"
+        raise InputError(out, f"{option} {where} {str(campaign_root)!r}: labkit never writes "
+                         "into a campaign (its outputs would overwrite or sit among the raw "
+                         "files, e.g. theta_m.csv); choose a folder outside it")
+    return out
+
+
 def write_ingest(result: IngestResult, out_dir) -> dict:
     """Write shots.csv, manifest.csv and theta_m.csv into ``out_dir`` (atomically).
 
-    Returns the paths written.
+    Returns the paths written. An ``out_dir`` that is the campaign folder, or inside it, is
+    refused (:func:`check_out_dir`).
     """
-    out = Path(out_dir)
+    out = check_out_dir(out_dir, result.campaign.root)
     out.mkdir(parents=True, exist_ok=True)
     paths = {"shots": out / "shots.csv", "manifest": out / "manifest.csv",
              "theta_m": out / "theta_m.csv"}

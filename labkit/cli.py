@@ -464,9 +464,10 @@ def _cmd_pick(a) -> int:
 
 
 def _cmd_ingest(a) -> int:
-    from .campaign import ingest_campaign, late_peak_lines, write_ingest
+    from .campaign import check_out_dir, ingest_campaign, late_peak_lines, write_ingest
 
     t0 = time.perf_counter()
+    check_out_dir(a.out, a.campaign)  # before the work: never into the campaign
     # shots.csv and the manifest only: the criteria's pulse features are not tabulated
     res = ingest_campaign(a.campaign, reduction=_reduction_overrides(a), progress=not a.quiet,
                           data_roots=a.data_root, criteria_features=False)
@@ -606,8 +607,10 @@ def _print_analysis(an, prefix: str):
 def _cmd_report(a, command: str) -> int:
     from .analysis import analyse_campaign
     from .attenuation import AttenuationLaw
+    from .campaign import check_out_dir
     from .report import write_report
 
+    check_out_dir(a.out, a.campaign)  # before the work: never into the campaign
     law = AttenuationLaw.read_json(a.attenuation) if a.attenuation else None
     an = analyse_campaign(a.campaign, law=law, reduction=_reduction_overrides(a),
                           progress=not a.quiet, w_range=tuple(a.w_range), n_draws=a.draws,

@@ -241,8 +241,12 @@ def _in_fit(run_id, used, a: Analysis) -> str:
 
 
 def write_report(a: Analysis, out_dir, *, title: str | None = None, command: str = "") -> dict:
-    """Write the report of an analysis into ``out_dir``; return the paths written."""
-    out = Path(out_dir)
+    """Write the report of an analysis into ``out_dir``; return the paths written.
+
+    An ``out_dir`` that is the campaign folder, or inside it, is refused."""
+    from .campaign import check_out_dir
+
+    out = check_out_dir(out_dir, a.ingest.campaign.root)
     out.mkdir(parents=True, exist_ok=True)
     ing = a.ingest
     setup = ing.campaign.setup

@@ -241,3 +241,29 @@ def test_angles_in_degrees_are_not_called_radians(camp):
 
     ing = ingest_campaign(camp, progress=False)
     assert not any("radians" in n for n in ing.notes)
+
+
+# -- item 5: --out the campaign folder rewrote its raw files ----------------------------------
+
+@pytest.mark.parametrize("cmd", ["ingest", "report"])
+@pytest.mark.parametrize("where", [".", "out", "waveforms/out"])
+def test_an_out_folder_in_the_campaign_is_refused(camp, capsys, cmd, where):
+    """Before: `labkit ingest X --out X` rewrote the raw theta_m.csv (a rejected row deleted
+    from the raw file)."""
+    before = {p: p.read_bytes() for p in camp.rglob("*") if p.is_file()}
+    out = camp / where
+    assert main([cmd, str(camp), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "--out " + ("is the campaign folder" if where == "." else
+                       "lies inside the campaign folder") in err
+    after = {p: p.read_bytes() for p in camp.rglob("*") if p.is_file()}
+    assert after == before
+
+
+def test_write_ingest_refuses_the_campaign_folder(camp):
+    from labkit.campaign import ingest_campaign, write_ingest
+    from labkit.errors import InputError
+
+    ing = ingest_campaign(camp, progress=False)
+    with pytest.raises(InputError, match="is the campaign folder"):
+        write_ingest(ing, camp)
