@@ -199,9 +199,17 @@ def ingest_campaign(root, *, reduction: dict | None = None, progress: bool = Tru
                                       str(v), line=v.line))
 
     roots = [root.resolve()] + [Path(d).resolve() for d in (data_roots or ())]
-    tasks = [(str(root), run._asdict(), setup, params, roots, criteria_features) for run in
-             camp.runs.itertuples(index=False)]
-    referenced = {os.path.abspath(root / t[1]["waveform"]) for t in tasks}
+    runs = [run._asdict() for run in camp.runs.itertuples(index=False)]
+    shared = _shared_waveforms(root, runs)
+    for run in runs:
+        if run["line"] in shared:
+            manifest.append(_manifest_row(run["waveform"], "waveform", "rejected",
+                                          f"{RUNS_FILE} line {run['line']} (run_id "
+                                          f"{run['run_id']!r}): {shared[run['line']]}",
+                                          run["run_id"], run["line"]))
+    tasks = [(str(root), run, setup, params, roots, criteria_features) for run in runs
+             if run["line"] not in shared]
+    referenced = {os.path.abspath(root / r["waveform"]) for r in runs}
     n_workers = _n_workers(workers, len(tasks))
     bar = tqdm(total=len(tasks), desc="ingest", unit="shot", disable=not progress, leave=False)
     rows = []
@@ -240,6 +248,28 @@ def ingest_campaign(root, *, reduction: dict | None = None, progress: bool = Tru
     notes = water_content_notes(camp.runs) + angle_unit_notes(camp.runs, camp.theta_m)
     return IngestResult(camp, shots, pd.DataFrame(manifest, columns=MANIFEST_COLUMNS),
                         theta_m, params, examples, notes=notes, pulses=pulses)
+
+
+def _shared_waveforms(root: Path, runs: list[dict]) -> dict[int, str]:
+    """Run-sheet rows whose waveform file another row names too (after following links and
+    ``..``): line -> the reason, naming every shot that shares it. One file records one shot;
+    two shots on one record would be one impact counted twice (or a copy-paste slip)."""
+    by_file: dict[str, list[dict]] = {}
+    for run in runs:
+        key = os.path.normcase(os.path.realpath(root / str(run["waveform"])))
+        by_file.setdefault(key, []).append(run)
+    out = {}
+    for group in by_file.values():
+        if len(group) < 2:
+            continue
+        names = ", ".join(f"{r['run_id']!r} (line {r['line']}, as {r['waveform']!r})"
+                          if r["waveform"] != group[0]["waveform"] else
+                          f"{r['run_id']!r} (line {r['line']})" for r in group)
+        for r in group:
+            out[r["line"]] = (f"{r['waveform']}: the same file is the waveform of "
+                              f"{len(group)} shots, {names}; one file records one shot: give "
+                              "each shot its own record (or delete the repeated rows)")
+    return out
 
 
 def _n_workers(workers: int | None, n_tasks: int) -> int:

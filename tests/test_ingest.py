@@ -323,13 +323,15 @@ def test_water_contents_in_percent_or_beyond_the_pendular_regime_are_said(tmp_pa
 
     root = tmp_path / "c"
     _mini_campaign(root, "run_id,W,theta_deg,outcome,waveform\n"
-                         "A,0.69,60,crater,waveforms/a.csv\nB,0.05,60,crater,waveforms/a.csv\n"
-                         "C,0.0069,60,crater,waveforms/a.csv\n")
+                         "A,0.69,60,crater,waveforms/a.csv\nB,0.05,60,crater,waveforms/b.csv\n"
+                         "C,0.0069,60,crater,waveforms/c.csv\n")
     t = np.arange(2000) / 5e4
     x = np.random.default_rng(1).normal(0, 6e-3, t.size)
     x[1000:1050] -= 8.2 * np.sin(np.pi * np.arange(50) / 50)
     (root / "waveforms" / "a.csv").write_text(
         "time_s,accel_mps2\n" + "\n".join(f"{a:.9g},{b:.9g}" for a, b in zip(t, x, strict=True)))
+    for other in ("b.csv", "c.csv"):  # one record per shot (issue 37, item 6)
+        shutil.copy(root / "waveforms" / "a.csv", root / "waveforms" / other)
     ing = ingest_campaign(root, progress=False)
     assert len(ing.notes) == 2
     assert "W = 0.69 in runs.csv: above 0.1; did you write W in percent?" in ing.notes[0]

@@ -267,3 +267,25 @@ def test_write_ingest_refuses_the_campaign_folder(camp):
     ing = ingest_campaign(camp, progress=False)
     with pytest.raises(InputError, match="is the campaign folder"):
         write_ingest(ing, camp)
+
+
+# -- item 6: one waveform named by several shots ----------------------------------------------
+
+def test_one_waveform_named_by_several_shots_rejects_them_all_naming_each(camp, tmp_path):
+    """Before: three run_ids naming one file were all accepted, exit 0, no word."""
+    runs = pd.read_csv(camp / "runs.csv", dtype=str, keep_default_na=False)
+    first = runs.waveform.iloc[0]
+    runs.loc[2, "waveform"] = first
+    runs.loc[6, "waveform"] = "./" + first
+    runs.to_csv(camp / "runs.csv", index=False)
+    out = tmp_path / "out"
+    assert main(["ingest", str(camp), "--out", str(out), "--quiet"]) == 1
+    m = _manifest(out)
+    rej = m[m.status == "rejected"].set_index("run_id")
+    ids = [runs.run_id[i] for i in (0, 2, 6)]
+    assert sorted(rej.index) == sorted(ids)
+    for rid in ids:
+        assert "the same file is the waveform of 3 shots" in rej.loc[rid, "reason"]
+        assert all(f"'{other}' (line" in rej.loc[rid, "reason"] for other in ids)
+    shots = pd.read_csv(out / "shots.csv", dtype=str)
+    assert not set(ids) & set(shots.run_id)
