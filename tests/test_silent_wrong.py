@@ -289,3 +289,49 @@ def test_one_waveform_named_by_several_shots_rejects_them_all_naming_each(camp, 
         assert all(f"'{other}' (line" in rej.loc[rid, "reason"] for other in ids)
     shots = pd.read_csv(out / "shots.csv", dtype=str)
     assert not set(ids) & set(shots.run_id)
+
+
+# -- item 8: nan, inf and 1e-300 in campaign.toml ---------------------------------------------
+
+def _set_key(camp, key, value):
+    toml = camp / "campaign.toml"
+    lines = toml.read_text().splitlines()
+    i = next(k for k, ln in enumerate(lines) if ln.split("=")[0].strip() == key)
+    lines[i] = f"{key} = {value}"
+    toml.write_text("\n".join(lines) + "\n")
+    return i + 1
+
+
+@pytest.mark.parametrize("key", ["grain_diameter_mm", "gravity_mps2", "container_width_mm",
+                                 "layer_thickness_mm", "sampling_rate_hz"])
+@pytest.mark.parametrize("value", ["nan", "inf", "-inf", "1e-300", "1e300"])
+def test_a_non_finite_or_absurd_set_up_number_is_refused_with_its_key(camp, tmp_path, capsys,
+                                                                      key, value):
+    """Before: `sampling_rate_hz = nan` switched the rate check off (exit 0); grain, gravity,
+    width or thickness at nan/inf/1e-300 failed late with "math domain error", lmfit's NaN
+    text or a traceback, naming neither the file nor the key."""
+    line = _set_key(camp, key, value)
+    assert main(["ingest", str(camp), "--out", str(tmp_path / "out"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    assert f"campaign.toml, line {line}: key '" in err and f".{key}'" in err
+    if value in ("nan", "inf", "-inf"):
+        assert "is not a finite number" in err
+    else:
+        assert "minimum" in err or "maximum" in err
+
+
+def test_a_layer_thinner_than_a_grain_is_refused(camp, tmp_path, capsys):
+    line = _set_key(camp, "layer_thickness_mm", "0.1")
+    assert main(["ingest", str(camp), "--out", str(tmp_path / "out"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert f"campaign.toml, line {line}: key 'setup.layer_thickness_mm' (0.1)" in err
+    assert "Z/d_g = 0.25 grains: expected 1 to 100000" in err
+
+
+def test_nan_in_the_reduction_table_is_refused(camp, tmp_path, capsys):
+    toml = camp / "campaign.toml"
+    toml.write_text(toml.read_text() + "\n[reduction]\npulse_window_s = inf\n")
+    assert main(["ingest", str(camp), "--out", str(tmp_path / "out"), "--quiet"]) == 2
+    assert "key 'reduction.pulse_window_s': inf is not a finite number" in \
+        capsys.readouterr().err

@@ -11,6 +11,7 @@ from __future__ import annotations
 import csv
 import hashlib
 import io
+import math
 import re
 import tomllib
 from dataclasses import dataclass, field
@@ -79,6 +80,14 @@ def read_setup(path) -> tuple[Setup, dict]:
         doc = tomllib.loads(text)
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise InputError(path, f"not valid TOML: {exc}") from None
+    nonfinite = _non_finite(doc)
+    if nonfinite:
+        msgs = [f"key '{k}': {v!r} is not a finite number; expected a number (TOML's nan "
+                "and inf are not values of a set-up)" for k, v in nonfinite]
+        msgs = [m if i == 0 or _toml_line(text, k) is None else
+                f"line {_toml_line(text, k)}: {m}"
+                for i, (m, (k, _)) in enumerate(zip(msgs, nonfinite, strict=True))]
+        raise InputError(path, "; ".join(msgs), row=_toml_line(text, nonfinite[0][0]))
     violations = raw_data_schema.validate_document(doc, "campaign", str(path))
     if violations:
         msgs = []
@@ -94,6 +103,13 @@ def read_setup(path) -> tuple[Setup, dict]:
         raise InputError(path, "; ".join(msgs),
                          row=_toml_line(text, first.field) if first.field else None)
     s, a = doc["setup"], doc["accelerometer"]
+    z_tilde = s["layer_thickness_mm"] / s["grain_diameter_mm"]
+    if not Z_TILDE_RANGE[0] <= z_tilde <= Z_TILDE_RANGE[1]:
+        raise InputError(path, f"key 'setup.layer_thickness_mm' ({s['layer_thickness_mm']:g}) "
+                         f"over 'setup.grain_diameter_mm' ({s['grain_diameter_mm']:g}) is "
+                         f"Z/d_g = {z_tilde:.3g} grains: expected {Z_TILDE_RANGE[0]:g} to "
+                         f"{Z_TILDE_RANGE[1]:g} (the paper's layer: 70)",
+                         row=_toml_line(text, "setup.layer_thickness_mm"))
     setup = Setup(
         grain_diameter_m=s["grain_diameter_mm"] * MM_TO_M,
         container_width_m=s["container_width_mm"] * MM_TO_M,
@@ -118,6 +134,26 @@ def read_setup(path) -> tuple[Setup, dict]:
         name=doc.get("campaign", {}).get("name", path.parent.name),
     )
     return setup, doc
+
+
+#: Layer thicknesses a campaign may have, in grains (Z/d_g) [-]: at least one grain, and
+#: at most 1e5 (the paper's layer: 70); beyond them the attenuation law's numbers overflow.
+Z_TILDE_RANGE = (1.0, 1e5)
+
+
+def _non_finite(doc, prefix: str = "") -> list[tuple[str, float]]:
+    """``(dotted key, value)`` of every nan or inf number in a parsed TOML document (a JSON
+    Schema's bounds do not catch NaN: every comparison with it is false)."""
+    out = []
+    items = doc.items() if isinstance(doc, dict) else enumerate(doc)
+    for k, v in items:
+        key = f"{prefix}.{k}" if prefix and isinstance(doc, dict) else (
+            str(k) if isinstance(doc, dict) else prefix)
+        if isinstance(v, float) and not math.isfinite(v):
+            out.append((key, v))
+        elif isinstance(v, dict | list):
+            out += _non_finite(v, key)
+    return out
 
 
 def _toml_line(text: str, dotted: str) -> int | None:
