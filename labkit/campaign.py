@@ -19,7 +19,7 @@ import pandas as pd
 from tqdm.auto import tqdm
 
 from .atomic import atomic_write_text
-from .errors import InputError, LabkitError
+from .errors import InputError, LabkitError, ReductionError
 from .io.campaign import (
     CAMPAIGN_FILE,
     RUNS_FILE,
@@ -327,6 +327,18 @@ def _text(v) -> str:
     return "" if v is None or (isinstance(v, float) and v != v) else str(v).strip()
 
 
+def _check_finite(res) -> None:
+    """A shot's numbers must be finite to enter the tables and the fits: one bad shot is
+    rejected with its reason, and never costs the report."""
+    bad = {n: getattr(res, n) for n in ("alpha_peak_mps2", "t_peak_s", "onset_s",
+                                         "baseline_mps2", "noise_rms_mps2")
+           if not np.isfinite(getattr(res, n))}
+    if bad:
+        raise ReductionError("the reduction gave non-finite numbers ("
+                             + ", ".join(f"{n} = {v}" for n, v in bad.items())
+                             + "): the record's values overflow the arithmetic")
+
+
 def _reduce_one(task):
     """Read, check and reduce one run-sheet row: (shot row or None, manifest row)."""
     root, run, setup, params, roots, with_features = task
@@ -335,6 +347,7 @@ def _reduce_one(task):
     try:
         path, tr = _read_one(root, run["waveform"], setup, roots)
         res = reduce_trace(tr, params)
+        _check_finite(res)
     except LabkitError as exc:
         # every message names the file one way, relative to the campaign, after the run
         if isinstance(exc, InputError) and exc.path is not None:

@@ -26,6 +26,11 @@ __all__ = ["ReductionParams", "PeakResult", "robust_noise", "detect_onset", "fit
 #: How the onset is found (ReductionParams.onset_method).
 ONSET_METHODS = ("threshold", "stalta", "origin")
 
+#: Largest sample magnitude a record may hold [m/s2]: 1e8 g, a hundred times beyond a shock
+#: accelerometer's range (1e5 g ~ 1e6 m/s2); a sample past it is a unit or scale slip or an
+#: overflow sentinel, and its square overflows the float arithmetic long before 1e300.
+SAMPLE_LIMIT_MPS2 = 1e9
+
 #: Scale factor from the median absolute deviation to the standard deviation of a Gaussian.
 MAD_TO_SIGMA = 1.482602218505602
 
@@ -716,6 +721,13 @@ def reduce_samples(x: np.ndarray, fs: float, time_origin_s: float = 0.0,
         k = int(np.argmax(bad))
         raise ReductionError(f"{int(bad.sum())} non-finite (NaN or inf) samples, the first at "
                              f"sample {k} (t = {time_origin_s + k / fs:.6g} s)", sample=k)
+    huge = np.abs(x) > SAMPLE_LIMIT_MPS2
+    if huge.any():
+        k = int(np.argmax(huge))
+        raise ReductionError(f"{int(huge.sum())} samples beyond {SAMPLE_LIMIT_MPS2:g} m/s2 (the "
+                             f"first at sample {k}, t = {time_origin_s + k / fs:.6g} s: "
+                             f"{x[k]:.4g} m/s2), past any accelerometer's range: a unit or "
+                             "scale slip, or an overflow sentinel", sample=k)
     flags = []
     if params.onset_method == "origin":
         i_on = int(math.ceil(-time_origin_s * fs - 1e-9))  # the first sample at t >= 0

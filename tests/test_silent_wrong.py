@@ -335,3 +335,33 @@ def test_nan_in_the_reduction_table_is_refused(camp, tmp_path, capsys):
     assert main(["ingest", str(camp), "--out", str(tmp_path / "out"), "--quiet"]) == 2
     assert "key 'reduction.pulse_window_s': inf is not a finite number" in \
         capsys.readouterr().err
+
+
+# -- item 9: one shot with alpha_peak = inf ---------------------------------------------------
+
+def test_one_shot_of_huge_samples_is_rejected_and_the_report_is_written(camp, tmp_path):
+    """Before: samples x 1e300 gave alpha_peak = inf at ingest, exit 0; `report` then exited 2
+    with lmfit's (or matplotlib's) text, named no shot and wrote no tables."""
+    rid, path = _csv_waveform(camp)
+    d = pd.read_csv(path)
+    d["accel_mps2"] *= 1e300
+    d.to_csv(path, index=False, float_format="%.9g")
+    out = tmp_path / "rep"
+    assert main(["report", str(camp), "--out", str(out), "--quiet"]) == 1
+    m = _manifest(out).set_index("run_id")
+    assert m.loc[rid, "status"] == "rejected"
+    assert "samples beyond 1e+09 m/s2" in m.loc[rid, "reason"]
+    assert f"run_id '{rid}'" in m.loc[rid, "reason"] and "line 2" in m.loc[rid, "reason"]
+    for name in ("index.html", "k.json", "shots.csv", "k_table.csv"):
+        assert (out / name).exists()
+    assert rid not in set(pd.read_csv(out / "shots.csv", dtype=str).run_id)
+
+
+def test_a_reduction_with_non_finite_numbers_is_a_rejection(monkeypatch):
+    from labkit import campaign
+    from labkit.errors import ReductionError
+    from labkit.reduce import PeakResult
+
+    res = PeakResult(float("inf"), 0.0, 0.0, 0.0, 1.0, float("inf"), -1)
+    with pytest.raises(ReductionError, match="alpha_peak_mps2 = inf"):
+        campaign._check_finite(res)
