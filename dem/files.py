@@ -1,37 +1,32 @@
-"""Atomic writes for the run folders: a temporary file beside the target, then ``os.replace``."""
+"""Atomic writes for the run folders, through the project's one helper
+(:func:`labkit.atomic.atomic_path`: a temporary file beside the target, flushed to disk, then
+``os.replace``; the umask applied by the kernel, never swapped)."""
 
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from labkit.atomic import atomic_path
+
 __all__ = ["atomic_savez", "atomic_json", "atomic_write_text"]
 
 
-def _atomic(path, suffix, write):
+def _atomic(path, write):
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=suffix)
-    os.close(fd)
-    mask = os.umask(0)
-    os.umask(mask)
-    os.chmod(tmp, 0o666 & ~mask)  # mkstemp makes it private; a written file is not
-    try:
+    with atomic_path(path) as tmp:
         write(tmp)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
     return path
 
 
 def atomic_savez(path, **arrays) -> Path:
     """``np.savez`` to ``path`` atomically."""
-    return _atomic(path, ".npz", lambda tmp: np.savez(tmp, **arrays))
+    def write(tmp):
+        with open(tmp, "wb") as fh:  # (a handle: np.savez appends .npz to a bare name)
+            np.savez(fh, **arrays)
+    return _atomic(path, write)
 
 
 def atomic_json(path, doc) -> Path:
@@ -39,7 +34,7 @@ def atomic_json(path, doc) -> Path:
     def write(tmp):
         with open(tmp, "w") as fh:
             json.dump(doc, fh, indent=2, default=float)
-    return _atomic(path, ".json", write)
+    return _atomic(path, write)
 
 
 def atomic_write_text(path, text: str) -> Path:
@@ -47,4 +42,4 @@ def atomic_write_text(path, text: str) -> Path:
     def write(tmp):
         with open(tmp, "w") as fh:
             fh.write(text)
-    return _atomic(path, Path(path).suffix or ".txt", write)
+    return _atomic(path, write)

@@ -1,16 +1,60 @@
-"""Atomic writes: a temporary file in the target's folder, then ``os.replace``.
+"""Atomic writes: a temporary file in the target's folder, flushed to disk, then ``os.replace``.
 
-A reader of an output never sees half a file, and a crash leaves the old file in place.
+A reader of an output never sees half a file, and a crash (or a power cut) leaves the old
+file or the new one, never a mix. This is the one helper of the project: ``dem.files`` writes
+through it too.
+
+The temporary file is created with mode 0o666 and the kernel applies the process's umask to
+it, as to any file ``open`` creates (``tempfile.mkstemp`` makes it private, and reading the
+umask back with ``os.umask`` changes it process-wide for a moment: a thread writing a file in
+that moment would get the wrong mode).
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
-import tempfile
+import secrets
 from pathlib import Path
 
-__all__ = ["atomic_write_bytes", "atomic_write_text", "atomic_path"]
+__all__ = ["atomic_write_bytes", "atomic_write_text", "atomic_path", "fsync_path",
+           "fsync_dir"]
+
+
+def fsync_path(path) -> None:
+    """Flush a written file's data to disk [``fsync``]."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def fsync_dir(path) -> None:
+    """Flush a folder's entries (a rename into it) to disk, where the system allows it."""
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    except OSError:  # (Windows opens no folder)
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def _temporary_beside(path: Path) -> Path:
+    """Create and return an empty, new file beside ``path`` (mode 0o666 less the umask)."""
+    for _ in range(100):
+        tmp = path.parent / f".{path.stem}.{secrets.token_hex(6)}{path.suffix}"
+        try:
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        except FileExistsError:
+            continue
+        os.close(fd)
+        return tmp
+    raise FileExistsError(f"no free temporary name beside {path}")  # pragma: no cover
 
 
 def atomic_write_bytes(path, data: bytes) -> None:
@@ -24,26 +68,22 @@ def atomic_write_text(path, text: str, encoding: str = "utf-8") -> None:
     atomic_write_bytes(path, text.encode(encoding))
 
 
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
 @contextlib.contextmanager
 def atomic_path(path):
-    """Yield a temporary path beside ``path``; rename it over ``path`` if the block succeeds.
+    """Yield a temporary path beside ``path``; when the block succeeds, flush it to disk and
+    rename it over ``path``; when it fails, remove it (``path`` is left as it was).
 
-    For writers that want a file name (matplotlib ``savefig``, ObsPy ``Trace.write``).
+    For writers that want a file name (matplotlib ``savefig``, ObsPy ``Trace.write``,
+    ``np.savez``).
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
-    os.close(fd)
-    os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it private; a written file is not
+    tmp = _temporary_beside(path)
     try:
-        yield Path(tmp)
+        yield tmp
+        fsync_path(tmp)
         os.replace(tmp, path)
     finally:
-        if os.path.exists(tmp):
+        if os.path.lexists(tmp):
             os.unlink(tmp)
+    fsync_dir(path.parent)
