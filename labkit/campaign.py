@@ -8,9 +8,7 @@ manifest, accepted, rejected (with the reason) or ignored.
 from __future__ import annotations
 
 import io
-import multiprocessing
 import os
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -30,6 +28,7 @@ from .io.campaign import (
 )
 from .io.waveform import read_waveform
 from .model.criteria import pulse_features
+from .pool import available_cpus, process_pool
 from .reduce import ReductionParams, _time_column_name, params_from_setup, reduce_trace
 
 __all__ = ["IngestResult", "ingest_campaign", "write_ingest", "check_out_dir", "SHOT_COLUMNS",
@@ -143,7 +142,8 @@ def ingest_campaign(root, *, reduction: dict | None = None, progress: bool = Tru
         Keep this many (Trace, PeakResult) pairs in ``examples`` for figures, chosen to cover
         both outcomes.
     workers : int, optional
-        Processes reducing shots in parallel (default: one per core); batches smaller than
+        Processes reducing shots in parallel (default: one per core this process may run
+        on, :func:`labkit.pool.available_cpus`); they end with this process. Batches smaller than
         :data:`PARALLEL_MIN_SHOTS` run in this process. Results do not depend on it.
     data_roots : sequence of paths
         Folders besides the campaign folder where waveforms may lie. A campaign is
@@ -214,9 +214,7 @@ def ingest_campaign(root, *, reduction: dict | None = None, progress: bool = Tru
     bar = tqdm(total=len(tasks), desc="ingest", unit="shot", disable=not progress, leave=False)
     rows = []
     if n_workers > 1:
-        ctx = multiprocessing.get_context("fork" if "fork" in
-                                          multiprocessing.get_all_start_methods() else None)
-        with ProcessPoolExecutor(n_workers, mp_context=ctx) as ex:
+        with process_pool(n_workers) as ex:
             results = []
             for r in ex.map(_reduce_one, tasks, chunksize=max(1, len(tasks) // (8 * n_workers))):
                 results.append(r)
@@ -275,7 +273,7 @@ def _shared_waveforms(root: Path, runs: list[dict]) -> dict[int, str]:
 def _n_workers(workers: int | None, n_tasks: int) -> int:
     """Processes for a batch: serial for small batches, where starting workers costs more."""
     if workers is None:
-        workers = os.cpu_count() or 1
+        workers = available_cpus()  # (the affinity mask, where taskset or a scheduler set one)
     return 1 if n_tasks < PARALLEL_MIN_SHOTS else max(1, min(workers, n_tasks))
 
 

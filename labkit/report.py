@@ -113,10 +113,8 @@ def write_shot_figures(ing, out_dir, workers: int | None = None) -> int:
     labkit.campaign.PARALLEL_MIN_SHOTS shots or more, as ingest reduces them (measured on the
     2-core AMD EPYC, otherwise idle: 924 shots' figures in 83 s on one process, 42-44 s on
     two). Returns how many were drawn."""
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-
     from .campaign import _n_workers
+    from .pool import process_pool
 
     rows = [(r.run_id, r.waveform, r.outcome) for r in ing.shots.itertuples()]
     n = _n_workers(workers, len(rows))
@@ -126,9 +124,7 @@ def write_shot_figures(ing, out_dir, workers: int | None = None) -> int:
     size = -(-len(rows) // (4 * n))  # a few chunks a worker: they finish together
     tasks = [(ing.campaign.root, ing.campaign.setup, ing.params, rows[i:i + size], out_dir)
              for i in range(0, len(rows), size)]
-    ctx = multiprocessing.get_context("fork" if "fork" in
-                                      multiprocessing.get_all_start_methods() else None)
-    with ProcessPoolExecutor(n, mp_context=ctx) as ex:
+    with process_pool(n) as ex:  # (its workers end with this process)
         return sum(ex.map(_figures_of, tasks))
 
 
