@@ -429,17 +429,39 @@ def _csv_text(df: pd.DataFrame) -> str:
     return buf.getvalue()
 
 
-def check_out_dir(out_dir, campaign_root, option: str = "--out") -> Path:
-    """Refuse an output folder that is the campaign folder or lies inside it: outputs share
-    names with raw files (theta_m.csv, manifest.csv), and a campaign's raw files are never
-    written. Returns ``out_dir`` as a Path."""
+def check_out_dir(out_dir, campaign, option: str = "--out") -> Path:
+    """Refuse an output folder that would write among a campaign's raw files: the campaign
+    folder itself (outputs share names with raw files: theta_m.csv, manifest.csv), or a folder
+    inside it that holds one of its inputs (its waveforms' folder). A fresh folder inside the
+    campaign (``runs/wet/labkit``, as dem's guide writes) is allowed: it holds no input, and a
+    later ingest lists its files as ignored.
+
+    ``campaign``: a :class:`~labkit.io.campaign.Campaign`, or its folder (then read only when
+    ``out_dir`` lies inside it). Returns ``out_dir`` as a Path."""
     out = Path(out_dir)
-    real, root = out.resolve(), Path(campaign_root).resolve()
-    if real == root or root in real.parents:
-        where = "is the campaign folder" if real == root else "lies inside the campaign folder"
-        raise InputError(out, f"{option} {where} {str(campaign_root)!r}: labkit never writes "
-                         "into a campaign (its outputs would overwrite or sit among the raw "
-                         "files, e.g. theta_m.csv); choose a folder outside it")
+    camp = campaign if isinstance(campaign, Campaign) else None
+    root_given = camp.root if camp is not None else Path(campaign)
+    real, root = out.resolve(), root_given.resolve()
+    if real == root:
+        raise InputError(out, f"{option} is the campaign folder {str(root_given)!r}: labkit "
+                         "never writes into a campaign (shots.csv, manifest.csv and theta_m.csv "
+                         "would overwrite or sit among its raw files); choose a folder outside "
+                         "it")
+    if root not in real.parents:
+        return out
+    if camp is None:
+        camp = load_campaign(root_given)
+    inputs = [root / n for n in (CAMPAIGN_FILE, RUNS_FILE, THETA_M_FILE)] + \
+        [root / str(w) for w in camp.runs["waveform"]]
+    held = [p for p in inputs if real in Path(os.path.abspath(p)).parents
+            or real in p.resolve().parents]
+    if held:
+        rel = os.path.relpath(held[0], root)
+        raise InputError(out, f"{option} lies inside the campaign folder {str(root_given)!r} "
+                         f"and holds {len(held)} of its inputs (e.g. {rel!r}): labkit never "
+                         "writes among a campaign's raw files; choose a folder that holds none "
+                         "(outside the campaign, or a new one such as "
+                         f"{str(Path(root_given) / 'labkit')!r})")
     return out
 
 
@@ -449,7 +471,7 @@ def write_ingest(result: IngestResult, out_dir) -> dict:
     Returns the paths written. An ``out_dir`` that is the campaign folder, or inside it, is
     refused (:func:`check_out_dir`).
     """
-    out = check_out_dir(out_dir, result.campaign.root)
+    out = check_out_dir(out_dir, result.campaign)
     out.mkdir(parents=True, exist_ok=True)
     paths = {"shots": out / "shots.csv", "manifest": out / "manifest.csv",
              "theta_m": out / "theta_m.csv"}

@@ -242,7 +242,7 @@ def write_report(a: Analysis, out_dir, *, title: str | None = None, command: str
     An ``out_dir`` that is the campaign folder, or inside it, is refused."""
     from .campaign import check_out_dir
 
-    out = check_out_dir(out_dir, a.ingest.campaign.root)
+    out = check_out_dir(out_dir, a.ingest.campaign)
     out.mkdir(parents=True, exist_ok=True)
     ing = a.ingest
     setup = ing.campaign.setup

@@ -246,17 +246,29 @@ def test_angles_in_degrees_are_not_called_radians(camp):
 # -- item 5: --out the campaign folder rewrote its raw files ----------------------------------
 
 @pytest.mark.parametrize("cmd", ["ingest", "report"])
-@pytest.mark.parametrize("where", [".", "out", "waveforms/out"])
-def test_an_out_folder_in_the_campaign_is_refused(camp, capsys, cmd, where):
+@pytest.mark.parametrize("where", [".", "waveforms", "waveforms/.."])
+def test_an_out_folder_among_the_campaign_files_is_refused(camp, capsys, cmd, where):
     """Before: `labkit ingest X --out X` rewrote the raw theta_m.csv (a rejected row deleted
     from the raw file)."""
     before = {p: p.read_bytes() for p in camp.rglob("*") if p.is_file()}
     out = camp / where
     assert main([cmd, str(camp), "--out", str(out), "--quiet"]) == 2
     err = capsys.readouterr().err
-    assert "--out " + ("is the campaign folder" if where == "." else
-                       "lies inside the campaign folder") in err
+    if where == "waveforms":
+        assert "--out lies inside the campaign folder" in err and "and holds" in err
+    else:
+        assert "--out is the campaign folder" in err
     after = {p: p.read_bytes() for p in camp.rglob("*") if p.is_file()}
+    assert after == before
+
+
+def test_a_new_folder_inside_the_campaign_is_allowed(camp):
+    """dem's guide writes `labkit report runs/wet --out runs/wet/labkit`: a folder that holds
+    none of the campaign's inputs."""
+    before = {p: p.read_bytes() for p in camp.rglob("*") if p.is_file()}
+    assert main(["ingest", str(camp), "--out", str(camp / "labkit"), "--quiet"]) == 0
+    after = {p: p.read_bytes() for p in camp.rglob("*")
+             if p.is_file() and "labkit" not in p.parts}
     assert after == before
 
 
