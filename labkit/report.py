@@ -9,11 +9,15 @@
 from __future__ import annotations
 
 import base64
+import contextlib
 import html
 import io
 import json
+import os
 import platform
+import shutil
 import sys
+import tempfile
 from datetime import datetime, timezone
 from pathlib import Path
 from urllib.parse import quote
@@ -23,7 +27,8 @@ import pandas as pd
 
 from . import __version__
 from .analysis import AIC_INDISTINCT, Analysis, json_safe, k_shots_text, separating_at
-from .atomic import atomic_write_text
+from .atomic import atomic_write_text, fsync_dir
+from .errors import InputError
 from .figures import (
     alpha_theta_diagram,
     criteria_figure,
@@ -236,14 +241,98 @@ def _in_fit(run_id, used, a: Analysis) -> str:
     return "no"
 
 
+#: Written last into a report's folder, when every file of it is in place: what the report
+#: holds (``files``, relative paths), the command and the time. A folder without it holds an
+#: incomplete report (one killed while its files were moved into place).
+REPORT_MARKER = ".labkit-report.json"
+#: Prefix of the hidden folder inside --out where a report is written before it is moved into
+#: place (one left by a killed report is removed by the next).
+STAGING_PREFIX = ".labkit-staging-"
+
+
+@contextlib.contextmanager
+def _folder_lock(out: Path):
+    """Hold an exclusive lock on the folder ``out`` (``flock`` on the folder itself: released
+    by the kernel when the process ends, however it ends); refuse when another process holds
+    it."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - (Windows: no lock)
+        yield
+        return
+    fd = os.open(out, os.O_RDONLY)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise InputError(out, "another labkit report is being written into this folder "
+                             "now; two reports into one --out would mix their files: wait "
+                             "for it to end, or choose another --out") from None
+        yield
+    finally:
+        os.close(fd)
+
+
+def _previous_files(out: Path) -> set[str]:
+    """The files the last complete report in ``out`` wrote (its marker's list), and every
+    per-shot figure in ``shots/`` (labkit's own folder)."""
+    names = set()
+    try:
+        doc = json.loads((out / REPORT_MARKER).read_text("utf-8"))
+        names = {str(n) for n in doc.get("files", []) if isinstance(n, str)}
+    except (OSError, ValueError, AttributeError):
+        pass
+    names |= {f"shots/{p.name}" for p in (out / "shots").glob("*.png")}
+    # never outside the folder, whatever a marker says
+    return {n for n in names if not Path(n).is_absolute() and ".." not in Path(n).parts}
+
+
 def write_report(a: Analysis, out_dir, *, title: str | None = None, command: str = "") -> dict:
     """Write the report of an analysis into ``out_dir``; return the paths written.
 
-    An ``out_dir`` that is the campaign folder, or inside it, is refused."""
+    The folder stays consistent: the report is written into a hidden folder inside
+    ``out_dir`` (:data:`STAGING_PREFIX`), then its files are moved into place; the files of
+    the previous report that this one does not write (per-shot figures of shots no longer
+    accepted) are removed, and nothing else is; :data:`REPORT_MARKER` is written last (a
+    folder without it holds an incomplete report). A second report into the same folder while
+    one is being written is refused. An ``out_dir`` among the campaign's raw files is refused
+    (:func:`labkit.campaign.check_out_dir`)."""
     from .campaign import check_out_dir
 
     out = check_out_dir(out_dir, a.ingest.campaign)
     out.mkdir(parents=True, exist_ok=True)
+    with _folder_lock(out):
+        for old in out.glob(STAGING_PREFIX + "*"):  # left by a killed report
+            shutil.rmtree(old, ignore_errors=True)
+        stage = Path(tempfile.mkdtemp(prefix=STAGING_PREFIX, dir=out))
+        try:
+            staged = _write_report_files(a, stage, title=title, command=command)
+            written = sorted(p.relative_to(stage).as_posix() for p in stage.rglob("*")
+                             if p.is_file())
+            previous = _previous_files(out)
+            # from here until the marker is written, the folder holds an incomplete report
+            (out / REPORT_MARKER).unlink(missing_ok=True)
+            for rel in written:
+                (out / rel).parent.mkdir(parents=True, exist_ok=True)
+                os.replace(stage / rel, out / rel)
+            for rel in sorted(previous - set(written)):
+                p = out / rel
+                if p.is_file() or p.is_symlink():
+                    p.unlink()
+            for d in {(out / rel).parent for rel in written} | {out}:
+                fsync_dir(d)
+            atomic_write_text(out / REPORT_MARKER, json.dumps(
+                {"complete": True, "files": written, "command": command,
+                 "written_utc": datetime.now(timezone.utc).isoformat(timespec="seconds")},
+                indent=1) + "\n")
+        finally:
+            shutil.rmtree(stage, ignore_errors=True)
+    return {name: out / p.relative_to(stage) for name, p in staged.items()}
+
+
+def _write_report_files(a: Analysis, out: Path, *, title: str | None = None,
+                        command: str = "") -> dict:
+    """Every file of the report, into the (empty, staging) folder ``out``."""
     ing = a.ingest
     setup = ing.campaign.setup
     g = setup.gravity_mps2
