@@ -377,3 +377,25 @@ def test_a_reduction_with_non_finite_numbers_is_a_rejection(monkeypatch):
     res = PeakResult(float("inf"), 0.0, 0.0, 0.0, 1.0, float("inf"), -1)
     with pytest.raises(ReductionError, match="alpha_peak_mps2 = inf"):
         campaign._check_finite(res)
+
+
+# -- item 13 (in part): epoch time stamps, exclude = FALSE, 1_5 -------------------------------
+
+def test_unix_epoch_time_stamps_are_read_as_uniform(camp, tmp_path):
+    """Before: a time column of Unix-epoch seconds was rejected as "not uniformly sampled"
+    (float64 keeps ~0.2 us of 1.7e9 s: rounding read as jitter)."""
+    from labkit.io.waveform import read_waveform
+    from labkit.reduce import reduce_trace
+
+    _, path = _csv_waveform(camp)
+    d = pd.read_csv(path)
+    step_us = round(1e6 * (d.time_s[1] - d.time_s[0]))
+    epoch = tmp_path / "epoch.csv"
+    epoch.write_text("time_s,accel_mps2\n" + "".join(
+        f"1734567890.{i * step_us:06d},{a!r}\n" for i, a in enumerate(d.accel_mps2)))
+    tr = read_waveform(epoch)[0]
+    assert tr.stats.sampling_rate == pytest.approx(1e6 / step_us, rel=1e-12)
+    assert tr.stats.labkit.time_origin_s == pytest.approx(1734567890.0)
+    ref = read_waveform(path)[0]
+    assert reduce_trace(tr).alpha_peak_mps2 == pytest.approx(
+        reduce_trace(ref).alpha_peak_mps2, rel=1e-9)

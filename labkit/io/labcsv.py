@@ -232,6 +232,34 @@ def _first_bad_line(path, layout: CsvLayout, col: int) -> tuple[int, str] | None
     return None
 
 
+def _time_too_coarse(t_raw: np.ndarray) -> bool:
+    """Whether float64 resolves the time column's steps poorly: stamps so large (Unix-epoch
+    seconds, ~1.7e9) that their spacing is over 1e-4 of a step, so that the uniformity test
+    would see rounding as jitter."""
+    step = abs(t_raw[-1] - t_raw[0]) / max(len(t_raw) - 1, 1)
+    return bool(step > 0 and np.spacing(max(abs(t_raw[0]), abs(t_raw[-1]))) > 1e-4 * step)
+
+
+def _exact_time_offsets(path, layout: CsvLayout, n: int) -> np.ndarray:
+    """Each time stamp minus the first, computed on the text (decimal arithmetic), in the
+    file's time unit: exact where the stamps themselves exceed float64's resolution."""
+    from decimal import Decimal, InvalidOperation
+
+    df = pd.read_csv(path, sep=layout.sep, header=None, skiprows=layout.data_line - 1,
+                     usecols=[layout.time_col], dtype=str, encoding=layout.encoding,
+                     engine="c", skip_blank_lines=False, keep_default_na=False, nrows=n)
+    text = df.iloc[:, 0].astype(str).str.strip()
+    if layout.decimal == ",":
+        text = text.str.replace(",", ".", regex=False)
+    try:
+        vals = [Decimal(v) for v in text]
+    except InvalidOperation:  # (cannot be: the column parsed as numbers)
+        raise InputError(path, "cannot read the time column as decimals",
+                         field=layout.time_name) from None
+    v0 = vals[0]
+    return np.array([float(v - v0) for v in vals], dtype=np.float64)
+
+
 def read_lab_csv(path, *, accel_unit: str | None = None, time_unit: str | None = None,
                  sensitivity_mV_per_mps2: float | None = None,
                  channel: str | None = None) -> Trace:
@@ -335,13 +363,17 @@ def read_lab_csv(path, *, accel_unit: str | None = None, time_unit: str | None =
         raise InputError(path, "the last row has no acceleration value (truncated file?)",
                          row=layout.data_line + n - 1, field=layout.accel_name)
     t = t_raw * tf
-    dt = np.diff(t)
+    t_off = None
+    if _time_too_coarse(t_raw):  # Unix-epoch stamps: float64 keeps only ~0.2 us of them
+        t_off = _exact_time_offsets(path, layout, n)
+    dt = np.diff(t) if t_off is None else np.diff(t_off * tf)
     nonpos = dt <= 0
     if nonpos.any():
         k = int(np.argmax(nonpos))
         raise InputError(path, f"time is not increasing: {t_raw[k + 1]!r} after {t_raw[k]!r}",
                          row=layout.data_line + k + 1, field=layout.time_name)
-    step = (t[-1] - t[0]) / (n - 1)  # fast check against the mean step...
+    span = (t[-1] - t[0]) if t_off is None else float(t_off[-1] * tf)
+    step = span / (n - 1)  # fast check against the mean step...
     dev = np.abs(dt - step) > UNIFORM_TIME_RTOL * step
     if dev.any():  # ...and the culprit found against the median step
         step = float(np.median(dt))
@@ -350,7 +382,7 @@ def read_lab_csv(path, *, accel_unit: str | None = None, time_unit: str | None =
         raise InputError(path, f"time is not uniformly sampled: step {dt[k]:.6g} s against the "
                          f"median step {step:.6g} s", row=layout.data_line + k + 1,
                          field=layout.time_name)
-    fs = (n - 1) / (t[-1] - t[0])
+    fs = (n - 1) / span
     tr = Trace(data=np.ascontiguousarray(a_raw * af if af != 1.0 else a_raw, dtype=np.float64))
     tr.stats.sampling_rate = fs
     tr.stats.starttime = UTCDateTime(float(t[0]))
