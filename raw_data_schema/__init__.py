@@ -92,6 +92,8 @@ def _is_missing(value, missing_values) -> bool:
 
 
 def _cast(value: str, ftype: str):
+    if ftype in ("number", "integer") and "_" in str(value):
+        raise ValueError("'_' in a number")  # Python reads 1_5 as 15: a typo, not a digit group
     if ftype == "number":
         v = float(str(value).strip())
         if not math.isfinite(v):

@@ -399,3 +399,30 @@ def test_unix_epoch_time_stamps_are_read_as_uniform(camp, tmp_path):
     ref = read_waveform(path)[0]
     assert reduce_trace(tr).alpha_peak_mps2 == pytest.approx(
         reduce_trace(ref).alpha_peak_mps2, rel=1e-9)
+
+
+def test_exclude_false_does_not_exclude_a_shot(camp, tmp_path):
+    """Before: `exclude = FALSE` (a spreadsheet's boolean column) counted as a reason."""
+    runs = pd.read_csv(camp / "runs.csv", dtype=str, keep_default_na=False)
+    runs["exclude"] = ["FALSE", "no", "0", "sensor knocked"] + ["false"] * (len(runs) - 4)
+    runs.to_csv(camp / "runs.csv", index=False)
+    out = tmp_path / "out"
+    assert main(["ingest", str(camp), "--out", str(out), "--quiet"]) == 0
+    m = _manifest(out)
+    w = m[m.kind == "waveform"].set_index("run_id")
+    assert list(w.status[w.status == "excluded"].index) == [runs.run_id[3]]
+    assert w.loc[runs.run_id[3], "reason"] == "excluded: sensor knocked"
+
+
+@pytest.mark.parametrize("value", ["1_5", "6_0.5"])
+def test_an_underscore_in_a_number_is_not_a_digit_group(camp, tmp_path, value):
+    """Before: `1_5` in runs.csv was read as 15 (Python's float accepts digit groups)."""
+    runs = pd.read_csv(camp / "runs.csv", dtype=str, keep_default_na=False)
+    runs.loc[4, "theta_deg"] = value
+    runs.to_csv(camp / "runs.csv", index=False)
+    out = tmp_path / "out"
+    assert main(["ingest", str(camp), "--out", str(out), "--quiet"]) == 1
+    m = _manifest(out)
+    rej = m[m.status == "rejected"]
+    assert list(rej.run_id) == [runs.run_id[4]]
+    assert f"field 'theta_deg': expected a number, found '{value}'" in rej.reason.iloc[0]

@@ -286,6 +286,11 @@ def _read_table(path: Path, name: str):
     return records, row_v, {"separator": sep, "decimal": decimal, "raw": raw_by_line}
 
 
+#: Values of runs.csv's exclude column that mean "not excluded" (a spreadsheet's boolean
+#: column, written FALSE; a 0 or a no), compared without case: any other value is the reason.
+NOT_EXCLUDED = frozenset({"false", "no", "0", "n", "f"})
+
+
 def load_runs(path):
     """Read and validate ``runs.csv``.
 
@@ -301,6 +306,9 @@ def load_runs(path):
     records, row_v, info = _read_table(path, "runs")
     cols = [f["name"] for f in raw_data_schema.load_schema("runs")["fields"]]
     df = pd.DataFrame([{**rec, "line": ln} for ln, rec in records], columns=cols + ["line"])
+    if "exclude" in df:  # a spreadsheet's boolean FALSE is no reason to leave a shot out
+        no = df["exclude"].fillna("").astype(str).str.strip().str.lower().isin(NOT_EXCLUDED)
+        df.loc[no, "exclude"] = None
     df.attrs.update(separator=info["separator"], decimal=info["decimal"],
                     raw_run_id={ln: r.get("run_id", "").strip() for ln, r in info["raw"].items()})
     return df, row_v
