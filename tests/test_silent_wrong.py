@@ -2,6 +2,7 @@
 items 1-9): each test's input is the issue's reproduction, on a copy of a synthetic campaign.
 """
 
+import os
 import shutil
 
 import pandas as pd
@@ -426,3 +427,46 @@ def test_an_underscore_in_a_number_is_not_a_digit_group(camp, tmp_path, value):
     rej = m[m.status == "rejected"]
     assert list(rej.run_id) == [runs.run_id[4]]
     assert f"field 'theta_deg': expected a number, found '{value}'" in rej.reason.iloc[0]
+
+
+# -- items 10-12 (in part): encodings, a FIFO, a deeply nested TOML ---------------------------
+
+@pytest.mark.parametrize("name", ["runs.csv", "campaign.toml", "theta_m.csv"])
+def test_utf16_and_utf8_with_bom_are_read(camp, tmp_path, name):
+    """Excel writes both; UTF-16 gave "'utf-8' codec can't decode byte 0xff"."""
+    ref = tmp_path / "ref"
+    main(["ingest", str(camp), "--out", str(ref), "--quiet"])
+    text = (camp / name).read_text()
+    for enc in ("utf-16", "utf-8-sig"):
+        (camp / name).write_bytes(text.encode(enc))
+        out = tmp_path / enc
+        assert main(["ingest", str(camp), "--out", str(out), "--quiet"]) == 0
+        assert (out / "shots.csv").read_text() == (ref / "shots.csv").read_text()
+
+
+def test_a_latin1_run_sheet_names_its_file_and_line(camp, tmp_path, capsys):
+    """Before: "'utf-8' codec can't decode byte 0xb0 in position 79", no file, no line."""
+    lines = _lines(camp / "runs.csv")
+    lines[3] = lines[3][: -len("synthetic")] + "tilt 0.5°"
+    (camp / "runs.csv").write_bytes(("\n".join(lines) + "\n").encode("latin-1"))
+    assert main(["ingest", str(camp), "--out", str(tmp_path / "out"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "runs.csv, line 4: not UTF-8: byte 0xb0 ('°' in Latin-1)" in err
+
+
+@pytest.mark.parametrize("name", ["runs.csv", "campaign.toml"])
+def test_a_fifo_as_a_table_is_refused_unread(camp, tmp_path, capsys, name):
+    """Before: a FIFO as runs.csv or campaign.toml blocked forever."""
+    (camp / name).unlink()
+    os.mkfifo(camp / name)
+    assert main(["ingest", str(camp), "--out", str(tmp_path / "out"), "--quiet"]) == 2
+    assert f"{name}: not a regular file" in capsys.readouterr().err
+
+
+def test_a_deeply_nested_toml_is_refused_without_a_traceback(camp, tmp_path, capsys):
+    """Before: a RecursionError traceback."""
+    toml = camp / "campaign.toml"
+    toml.write_text(toml.read_text() + "\n[campaign2]\nx = " + "[" * 50000 + "]" * 50000 + "\n")
+    assert main(["ingest", str(camp), "--out", str(tmp_path / "out"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and "campaign.toml" in err

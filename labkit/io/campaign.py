@@ -67,6 +67,31 @@ def _sha256(path: Path) -> str:
     return h.hexdigest()
 
 
+def read_table_text(path: Path) -> str:
+    """The text of a campaign's own file (campaign.toml, runs.csv, theta_m.csv): UTF-8, with or
+    without a BOM, or UTF-16 with its BOM (Excel writes both). A file in another encoding is
+    refused naming its line; anything but a regular file (a FIFO would block forever, a
+    device would never end) is refused unread."""
+    if not path.is_file():
+        raise InputError(path, "not a regular file; expected a text file")
+    raw = path.read_bytes()
+    if raw.startswith((b"\xff\xfe", b"\xfe\xff")):
+        try:
+            return raw.decode("utf-16")
+        except UnicodeDecodeError as exc:
+            raise InputError(path, f"starts with a UTF-16 mark but is not UTF-16 ({exc.reason} "
+                             f"at byte {exc.start})") from None
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = raw.count(b"\n", 0, exc.start) + 1
+        byte = raw[exc.start:exc.start + 1].hex()
+        guess = raw[exc.start:exc.start + 1].decode("latin-1")
+        raise InputError(path, f"not UTF-8: byte 0x{byte} ({guess!r} in Latin-1); save it as "
+                         "UTF-8 (or UTF-16: a spreadsheet's 'CSV UTF-8' or 'Unicode text')",
+                         row=line) from None
+
+
 def read_setup(path) -> tuple[Setup, dict]:
     """Parse and validate ``campaign.toml``; return the SI :class:`Setup` and the raw dict.
 
@@ -75,11 +100,14 @@ def read_setup(path) -> tuple[Setup, dict]:
     if not path.exists():
         raise InputError(path, "missing; every campaign folder needs a campaign.toml "
                          "(see raw_data_schema/campaign.schema.json)")
-    text = path.read_text("utf-8-sig")
+    text = read_table_text(path)
     try:
         doc = tomllib.loads(text)
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+    except tomllib.TOMLDecodeError as exc:
         raise InputError(path, f"not valid TOML: {exc}") from None
+    except RecursionError:
+        raise InputError(path, "not valid TOML: its tables or arrays are nested too deeply to "
+                         "read") from None
     nonfinite = _non_finite(doc)
     if nonfinite:
         msgs = [f"key '{k}': {v!r} is not a finite number; expected a number (TOML's nan "
@@ -239,7 +267,7 @@ def _read_table(path: Path, name: str):
     if not path.exists():
         raise InputError(path, f"missing; expected the {name} table "
                          f"(see raw_data_schema/{name}.schema.json)")
-    text = path.read_text("utf-8-sig")
+    text = read_table_text(path)
     if not text.strip():
         raise InputError(path, "empty file; expected a header row and data rows")
     fields = [f["name"] for f in raw_data_schema.load_schema(name)["fields"]]
