@@ -746,6 +746,11 @@ def reduce_samples(x: np.ndarray, fs: float, time_origin_s: float = 0.0,
     if params.lowpass_hz is not None:
         from obspy.signal.filter import lowpass  # scipy.signal: imported only when asked for
 
+        if not params.lowpass_hz < fs / 2:
+            raise ReductionError(f"lowpass_hz = {params.lowpass_hz:g} Hz is at or above the "
+                                 f"record's Nyquist frequency ({fs / 2:g} Hz, half its "
+                                 f"{fs:g} Hz rate): a low-pass there removes nothing; give a "
+                                 "lower one, or none")
         y = lowpass(y, params.lowpass_hz, fs, corners=4, zerophase=True)
     i_stop = len(y) if params.search_window_s is None else \
         min(len(y), i_on + max(1, int(round(params.search_window_s * fs))))

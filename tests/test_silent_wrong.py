@@ -470,3 +470,11 @@ def test_a_deeply_nested_toml_is_refused_without_a_traceback(camp, tmp_path, cap
     assert main(["ingest", str(camp), "--out", str(tmp_path / "out"), "--quiet"]) == 2
     err = capsys.readouterr().err
     assert "Traceback" not in err and "campaign.toml" in err
+
+
+def test_a_lowpass_above_nyquist_is_said_in_words(camp, capsys):
+    """Before: scipy's "Digital filter critical frequencies must be 0 < Wn < 1"."""
+    _, path = _csv_waveform(camp)
+    assert main(["pick", str(path), "--lowpass-hz", "30000"]) == 2
+    err = capsys.readouterr().err
+    assert "lowpass_hz = 30000 Hz is at or above the record's Nyquist frequency (25000 Hz" in err
