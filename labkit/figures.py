@@ -238,20 +238,33 @@ SAFE_NAME_MAX = 100
 _SAFE = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]*")
 
 
-def shot_file_name(run_id, suffix: str = ".png") -> str:
+def case_clashes(run_ids) -> frozenset:
+    """The run_ids (case-folded) that another run_id equals but for case (``S01``, ``s01``):
+    one file name on a case-insensitive file system (macOS, Windows), so
+    :func:`shot_file_name` gives each of them a hashed name."""
+    seen: dict = {}
+    for rid in run_ids:
+        seen.setdefault(str(rid).casefold(), set()).add(str(rid))
+    return frozenset(k for k, v in seen.items() if len(v) > 1)
+
+
+def shot_file_name(run_id, suffix: str = ".png", clashes=frozenset()) -> str:
     """The file name of a shot's per-shot file: the run_id itself where it is a safe name
     (letters, digits, '.', '_', '-', not starting with '.', at most :data:`SAFE_NAME_MAX`
     characters), else its safe characters (at most 40) and 10 hex digits of its SHA-1, so
     that nothing a run sheet names can leave the report's folder, make a name too long for
-    the file system, or break a link; the page links each run_id to its file."""
+    the file system, or break a link; the page links each run_id to its file. A run_id in
+    ``clashes`` (:func:`case_clashes`: another differs from it only in case) gets the hashed
+    name too, so that no two shots share a file where case does not count."""
     rid = str(run_id)
-    if len(rid) <= SAFE_NAME_MAX and _SAFE.fullmatch(rid):
+    if len(rid) <= SAFE_NAME_MAX and _SAFE.fullmatch(rid) and rid.casefold() not in clashes:
         return rid + suffix
     slug = re.sub(r"[^A-Za-z0-9._-]+", "_", rid).lstrip("._")[:40] or "shot"
     return f"{slug}-{hashlib.sha1(rid.encode('utf-8')).hexdigest()[:10]}{suffix}"
 
 
-def shot_figures(shots, out_dir, window_ms: tuple = (-3.0, 12.0), dpi: int = 80) -> dict:
+def shot_figures(shots, out_dir, window_ms: tuple = (-3.0, 12.0), dpi: int = 80,
+                 clashes=frozenset()) -> dict:
     """One small PNG per shot, for checking every shot by eye: the record around its onset
     with the baseline window (green), the onset (orange) and alpha_peak (red triangle).
 
@@ -264,6 +277,9 @@ def shot_figures(shots, out_dir, window_ms: tuple = (-3.0, 12.0), dpi: int = 80)
         Window around the onset [ms].
     dpi : int
         Resolution (80: a 320 x 176 pixel picture, ~4 kB in 16 colours).
+    clashes : frozenset
+        Run_ids that differ only in case from another of the campaign (:func:`case_clashes`
+        of every run_id, not only of these shots).
 
     Returns
     -------
@@ -292,7 +308,7 @@ def shot_figures(shots, out_dir, window_ms: tuple = (-3.0, 12.0), dpi: int = 80)
         ax.tick_params(labelsize=6)
         ax.set_xlabel("ms from onset", fontsize=6, labelpad=1)
         ax.set_ylabel("a [m/s$^2$]", fontsize=6, labelpad=1)
-        p = out / shot_file_name(rid)
+        p = out / shot_file_name(rid, clashes=clashes)
         buf = io.BytesIO()
         fig.savefig(buf, dpi=dpi, format="png")
         buf.seek(0)

@@ -31,6 +31,7 @@ from .atomic import atomic_write_text, fsync_dir
 from .errors import InputError
 from .figures import (
     alpha_theta_diagram,
+    case_clashes,
     criteria_figure,
     save_figure,
     shot_figures,
@@ -102,14 +103,14 @@ def _figures_of(task):
     from .campaign import _read_one
     from .reduce import reduce_trace
 
-    root, setup, params, rows, out_dir = task
+    root, setup, params, rows, out_dir, clashes = task
 
     def shots():
         for rid, wf, outcome in rows:
             _, tr = _read_one(root, wf, setup)
             yield rid, tr, reduce_trace(tr, params), outcome
 
-    return len(shot_figures(shots(), out_dir))
+    return len(shot_figures(shots(), out_dir, clashes=clashes))
 
 
 def write_shot_figures(ing, out_dir, workers: int | None = None) -> int:
@@ -122,13 +123,14 @@ def write_shot_figures(ing, out_dir, workers: int | None = None) -> int:
     from .pool import process_pool
 
     rows = [(r.run_id, r.waveform, r.outcome) for r in ing.shots.itertuples()]
+    clashes = case_clashes(ing.shots["run_id"])
     n = _n_workers(workers, len(rows))
     if n <= 1:
-        return len(shot_figures(_all_shots(ing), out_dir))
+        return len(shot_figures(_all_shots(ing), out_dir, clashes=clashes))
     Path(out_dir).mkdir(parents=True, exist_ok=True)
     size = -(-len(rows) // (4 * n))  # a few chunks a worker: they finish together
-    tasks = [(ing.campaign.root, ing.campaign.setup, ing.params, rows[i:i + size], out_dir)
-             for i in range(0, len(rows), size)]
+    tasks = [(ing.campaign.root, ing.campaign.setup, ing.params, rows[i:i + size], out_dir,
+              clashes) for i in range(0, len(rows), size)]
     with process_pool(n) as ex:  # (its workers end with this process)
         return sum(ex.map(_figures_of, tasks))
 
@@ -425,8 +427,9 @@ def _write_report_files(a: Analysis, out: Path, *, title: str | None = None,
     else:
         cons_text = ("Plateau consistency: fewer than two water contents with repeated "
                      "measurements in the range; not tested.")
+    clashes = case_clashes(ing.shots["run_id"])
     shot_rows = "".join(
-        f"<tr><td><a href='shots/{quote(shot_file_name(r.run_id))}'>"
+        f"<tr><td><a href='shots/{quote(shot_file_name(r.run_id, clashes=clashes))}'>"
         f"{html.escape(str(r.run_id))}</a></td><td>{readable(r.W)}</td>"
         f"<td>{readable(r.theta_deg)}</td><td>{readable(r.speed_mps)}</td>"
         f"<td>{readable(r.alpha_peak_mps2)}</td>"

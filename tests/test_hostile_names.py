@@ -75,3 +75,14 @@ def test_links_of_odd_characters_resolve(rid):
 
     name = shot_file_name(rid)
     assert quote(name) == name  # nothing left for a browser to read as a fragment or a query
+
+
+def test_run_ids_that_differ_only_in_case_get_distinct_names():
+    """Issue 37, item 13: `S01` and `s01` would be one figure on a case-insensitive file
+    system (macOS, Windows): each gets a hashed name, and a run_id without a twin keeps its."""
+    from labkit.figures import case_clashes
+
+    clashes = case_clashes(["S01", "s01", "S02"])
+    names = [shot_file_name(r, clashes=clashes) for r in ("S01", "s01", "S02")]
+    assert len({n.casefold() for n in names}) == 3
+    assert names[2] == "S02.png"
