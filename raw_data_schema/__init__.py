@@ -148,8 +148,10 @@ def validate_table(header: list[str], rows: list[list[str]], name: str, path: st
 
         # a misspelt column: the nearest allowed name (missing, or not in the header)
         free = [f for f in fields if f not in clean_header]
+        lower = {f.lower(): f for f in free}
         hints = [f"'{c}' -> did you mean '{m[0]}'?" for c in unknown
-                 if (m := difflib.get_close_matches(c, free, n=1, cutoff=0.6))]
+                 if (m := [lower[c.lower()]] if c.lower() in lower else
+                     difflib.get_close_matches(c, free, n=1, cutoff=0.6))]
         table_v.append(Violation(path, first_data_line - 1, None,
                                  f"unknown column(s) {unknown}"
                                  + (f" ({'; '.join(hints)})" if hints else "")

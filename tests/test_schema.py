@@ -74,3 +74,12 @@ def test_schemas_ship_inside_the_wheel(tmp_path):
         assert f"raw_data_schema/{n}.schema.json" in names
     for mod in ("labkit/io/__init__.py", "labkit/cli.py", "dem/__init__.py"):
         assert mod in names
+
+
+def test_a_column_in_other_case_gets_its_name_suggested():
+    """Issue 37, item 13: `Run_ID` got no suggestion."""
+    _, _, table_v = raw_data_schema.validate_table(
+        ["Run_ID", "W", "theta_deg", "outcome", "waveform"], [["A", "0", "10", "crater", "a"]],
+        "runs", "runs.csv")
+    msg = " ".join(v.message for v in table_v)
+    assert "'Run_ID' -> did you mean 'run_id'?" in msg

@@ -478,3 +478,16 @@ def test_a_lowpass_above_nyquist_is_said_in_words(camp, capsys):
     assert main(["pick", str(path), "--lowpass-hz", "30000"]) == 2
     err = capsys.readouterr().err
     assert "lowpass_hz = 30000 Hz is at or above the record's Nyquist frequency (25000 Hz" in err
+
+
+def test_messages_show_numbers_not_numpy_reprs(tmp_path):
+    """Before: "time is not increasing: np.float64(1e-05) after np.float64(2e-05)"."""
+    from labkit.errors import InputError
+    from labkit.io.labcsv import read_lab_csv
+
+    p = tmp_path / "w.csv"
+    p.write_text("time_s,accel_mps2\n0,1\n2e-5,2\n1e-5,3\n3e-5,1\n4e-5,1\n")
+    with pytest.raises(InputError) as exc:
+        read_lab_csv(p)
+    assert "time is not increasing: 1e-05 after 2e-05" in str(exc.value)
+    assert "np.float64" not in str(exc.value)

@@ -370,7 +370,8 @@ def read_lab_csv(path, *, accel_unit: str | None = None, time_unit: str | None =
     nonpos = dt <= 0
     if nonpos.any():
         k = int(np.argmax(nonpos))
-        raise InputError(path, f"time is not increasing: {t_raw[k + 1]!r} after {t_raw[k]!r}",
+        raise InputError(path, f"time is not increasing: {float(t_raw[k + 1])!r} after "
+                         f"{float(t_raw[k])!r}",
                          row=layout.data_line + k + 1, field=layout.time_name)
     span = (t[-1] - t[0]) if t_off is None else float(t_off[-1] * tf)
     step = span / (n - 1)  # fast check against the mean step...
