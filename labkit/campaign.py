@@ -290,6 +290,17 @@ def _read_one(root: Path, rel: str, setup, roots=None):
         raise InputError(path, f"resolves outside {where} (to {path.resolve()}); a campaign "
                          "is self-contained: keep its waveforms inside its folder, or name "
                          "their folder with --data-root", display=rel)
+    try:
+        size_mb = path.stat().st_size / 1e6
+    except OSError:
+        size_mb = 0.0  # (read_waveform names a missing file)
+    limit = getattr(setup, "max_record_mb", 256.0)
+    if size_mb > limit:
+        raise InputError(path, f"{size_mb:.4g} MB, over the {limit:g} MB a record may have "
+                         "(accelerometer.max_record_mb in campaign.toml): a shot's record is "
+                         "read whole into memory, about three times its size; one impact is "
+                         "~0.1 MB at the paper's rate. Raise the limit if this is one record",
+                         display=rel)
     st = read_waveform(path, accel_unit=setup.accel_unit, time_unit=setup.time_unit,
                        sensitivity_mV_per_mps2=setup.sensitivity_mV_per_mps2,
                        channel=setup.channel)

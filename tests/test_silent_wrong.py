@@ -491,3 +491,22 @@ def test_messages_show_numbers_not_numpy_reprs(tmp_path):
         read_lab_csv(p)
     assert "time is not increasing: 1e-05 after 2e-05" in str(exc.value)
     assert "np.float64" not in str(exc.value)
+
+
+def test_a_record_over_the_size_limit_is_rejected_unread(camp, tmp_path):
+    """Before: a 2 GB sparse CSV took 6.4 GB of memory (a sparse .mseed ran past 300 s)."""
+    rid, path = _csv_waveform(camp)
+    with open(path, "r+b") as fh:  # a sparse file: 300 MB that take no room on disk
+        fh.truncate(300_000_000)
+    out = tmp_path / "out"
+    assert main(["ingest", str(camp), "--out", str(out), "--quiet"]) == 1
+    m = _manifest(out).set_index("run_id")
+    assert m.loc[rid, "status"] == "rejected"
+    assert "300 MB, over the 256 MB a record may have (accelerometer.max_record_mb" in \
+        m.loc[rid, "reason"]
+    toml = camp / "campaign.toml"
+    toml.write_text(toml.read_text().replace("[accelerometer]",
+                                             "[accelerometer]\nmax_record_mb = 0.001"))
+    main(["ingest", str(camp), "--out", str(out), "--quiet"])
+    m = _manifest(out)
+    assert (m[m.kind == "waveform"].status == "rejected").all()

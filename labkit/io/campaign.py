@@ -55,6 +55,7 @@ class Setup:
     polarity: int = -1
     clip_level_mps2: float | None = None
     channel: str | None = None
+    max_record_mb: float = 256.0
     reduction: dict = field(default_factory=dict)
     name: str = ""
 
@@ -158,6 +159,7 @@ def read_setup(path) -> tuple[Setup, dict]:
         polarity=-1 if a.get("polarity", "negative") == "negative" else 1,
         clip_level_mps2=a.get("clip_level_mps2"),
         channel=a.get("channel"),
+        max_record_mb=float(a.get("max_record_mb", 256.0)),
         reduction=dict(doc.get("reduction", {})),
         name=doc.get("campaign", {}).get("name", path.parent.name),
     )
