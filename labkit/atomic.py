@@ -1,8 +1,9 @@
 """Atomic writes: a temporary file in the target's folder, flushed to disk, then ``os.replace``.
 
 A reader of an output never sees half a file, and a crash (or a power cut) leaves the old
-file or the new one, never a mix. This is the one helper of the project: ``dem.files`` writes
-through it too.
+file or the new one, never a mix (the data are flushed before the rename; a writer of many
+files flushes their folder once at the end, :func:`fsync_dir`, as the report does). This is
+the one helper of the project: ``dem.files`` writes through it too.
 
 The temporary file is created with mode 0o666 and the kernel applies the process's umask to
 it, as to any file ``open`` creates (``tempfile.mkstemp`` makes it private, and reading the
@@ -70,8 +71,8 @@ def atomic_write_text(path, text: str, encoding: str = "utf-8") -> None:
 
 @contextlib.contextmanager
 def atomic_path(path):
-    """Yield a temporary path beside ``path``; when the block succeeds, flush it to disk and
-    rename it over ``path``; when it fails, remove it (``path`` is left as it was).
+    """Yield a temporary path beside ``path``; when the block succeeds, flush its data to disk
+    and rename it over ``path``; when it fails, remove it (``path`` is left as it was).
 
     For writers that want a file name (matplotlib ``savefig``, ObsPy ``Trace.write``,
     ``np.savez``).
@@ -86,4 +87,3 @@ def atomic_path(path):
     finally:
         if os.path.lexists(tmp):
             os.unlink(tmp)
-    fsync_dir(path.parent)
