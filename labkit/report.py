@@ -27,8 +27,7 @@ import pandas as pd
 
 from . import __version__
 from .analysis import AIC_INDISTINCT, Analysis, json_safe, k_shots_text, separating_at
-from .atomic import atomic_write_text, fsync_dir
-from .errors import InputError
+from .atomic import atomic_write_text
 from .figures import (
     alpha_theta_diagram,
     case_clashes,
@@ -257,6 +256,8 @@ def _folder_lock(out: Path):
     """Hold an exclusive lock on the folder ``out`` (``flock`` on the folder itself: released
     by the kernel when the process ends, however it ends); refuse when another process holds
     it."""
+    from .errors import InputError
+
     try:
         import fcntl
     except ImportError:  # pragma: no cover - (Windows: no lock)
@@ -299,6 +300,7 @@ def write_report(a: Analysis, out_dir, *, title: str | None = None, command: str
     folder without it holds an incomplete report). A second report into the same folder while
     one is being written is refused. An ``out_dir`` among the campaign's raw files is refused
     (:func:`labkit.campaign.check_out_dir`)."""
+    from .atomic import fsync_dir
     from .campaign import check_out_dir
 
     out = check_out_dir(out_dir, a.ingest.campaign)
