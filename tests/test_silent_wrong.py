@@ -510,3 +510,19 @@ def test_a_record_over_the_size_limit_is_rejected_unread(camp, tmp_path):
     main(["ingest", str(camp), "--out", str(out), "--quiet"])
     m = _manifest(out)
     assert (m[m.kind == "waveform"].status == "rejected").all()
+
+
+def test_a_gzipped_miniseed_in_a_bracketed_folder_is_read(synth_campaign, tmp_path):
+    """ObsPy opens compressed files itself only when given a name; labkit gives it bytes and
+    opens them first (test_public_records reads Kinemetrics .evt.gz the same way)."""
+    import gzip
+
+    from labkit.io.waveform import read_waveform
+
+    src, _ = synth_campaign
+    mseed = next((src / "waveforms").glob("*.mseed"))
+    d = tmp_path / "camp [gz]"
+    d.mkdir()
+    (d / "x[1].mseed.gz").write_bytes(gzip.compress(mseed.read_bytes()))
+    got, want = read_waveform(d / "x[1].mseed.gz")[0], read_waveform(mseed)[0]
+    assert (got.data == want.data).all() and got.stats.sampling_rate == want.stats.sampling_rate

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +16,46 @@ __all__ = ["read_waveform", "LAB_CSV_SUFFIXES"]
 
 #: File suffixes read by the lab CSV reader; everything else goes to ``obspy.read``.
 LAB_CSV_SUFFIXES = {".csv", ".txt", ".tsv", ".dat"}
+
+
+def _members(raw: bytes) -> list[bytes]:
+    """The files inside a gzip, bzip2, xz, zip or tar file (ObsPy opens these itself only when
+    given a name): [] for anything else."""
+    import bz2
+    import gzip
+    import lzma
+    import tarfile
+    import zipfile
+
+    try:
+        if raw[:2] == b"\x1f\x8b":
+            return [gzip.decompress(raw)]
+        if raw[:3] == b"BZh":
+            return [bz2.decompress(raw)]
+        if raw[:6] == b"\xfd7zXZ\x00":
+            return [lzma.decompress(raw)]
+        if raw[:4] == b"PK\x03\x04":
+            with zipfile.ZipFile(io.BytesIO(raw)) as z:
+                return [z.read(n) for n in z.namelist() if not n.endswith("/")]
+        with tarfile.open(fileobj=io.BytesIO(raw), mode="r:*") as tar:
+            return [tar.extractfile(m).read() for m in tar if m.isfile()]
+    except (OSError, EOFError, ValueError, zipfile.BadZipFile, tarfile.TarError, lzma.LZMAError):
+        return []
+
+
+def _read_bytes(raw: bytes) -> Stream:
+    """``obspy.read`` of a file's bytes, a compressed file's or an archive's members
+    included (as ObsPy reads them from a name)."""
+    try:
+        return read(io.BytesIO(raw))
+    except TypeError:  # unknown format: perhaps compressed
+        members = [m for m in _members(raw) if m]
+        if not members:
+            raise
+        st = Stream()
+        for m in members:
+            st += read(io.BytesIO(m))
+        return st
 
 
 def read_waveform(path, *, accel_unit: str | None = None, time_unit: str | None = None,
@@ -56,10 +97,10 @@ def read_waveform(path, *, accel_unit: str | None = None, time_unit: str | None 
     if path.stat().st_size == 0:
         raise InputError(path, "empty file; expected a waveform")
     try:
-        # ObsPy is given the open file, never the name: a name is a glob pattern to it, and
+        # ObsPy is given the file's bytes, never its name: a name is a glob pattern to it, and
         # 'camp [t]/x.mseed' or 'X[1].mseed' would read other files (outside the campaign)
         with open(path, "rb") as fh:
-            st = read(fh)
+            st = _read_bytes(fh.read())
     except TypeError:  # ObsPy: "Unknown format for file <its temporary copy>"
         raise InputError(path, "not a lab CSV and not a format ObsPy reads (ObsPy: unknown "
                          "format)") from None
