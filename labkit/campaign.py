@@ -8,9 +8,7 @@ manifest, accepted, rejected (with the reason) or ignored.
 from __future__ import annotations
 
 import io
-import multiprocessing
 import os
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -19,7 +17,7 @@ import pandas as pd
 from tqdm.auto import tqdm
 
 from .atomic import atomic_write_text
-from .errors import InputError, LabkitError
+from .errors import InputError, LabkitError, ReductionError
 from .io.campaign import (
     CAMPAIGN_FILE,
     RUNS_FILE,
@@ -30,9 +28,10 @@ from .io.campaign import (
 )
 from .io.waveform import read_waveform
 from .model.criteria import pulse_features
+from .pool import available_cpus, process_pool
 from .reduce import ReductionParams, _time_column_name, params_from_setup, reduce_trace
 
-__all__ = ["IngestResult", "ingest_campaign", "write_ingest", "SHOT_COLUMNS",
+__all__ = ["IngestResult", "ingest_campaign", "write_ingest", "check_out_dir", "SHOT_COLUMNS",
            "MANIFEST_COLUMNS", "PARALLEL_MIN_SHOTS"]
 
 SHOT_COLUMNS = ["run_id", "W", "theta_deg", "outcome", "waveform", "thickness_mm", "speed_mps",
@@ -93,6 +92,33 @@ def water_content_notes(runs: pd.DataFrame) -> list[str]:
     return out
 
 
+#: Angles the run sheet and theta_m.csv are checked against [deg]: where every angle of a
+#: table lies at or below pi/2 (1.5708, written as 1.6 with its rounding), the table most
+#: likely holds radians; a granular layer's theta_m is 20 to 90 deg (its angle of repose and
+#: above), and a campaign tilts its layer up to about theta_m.
+RADIANS_MAX = 1.6
+
+
+def angle_unit_notes(runs: pd.DataFrame, theta_m: pd.DataFrame) -> list[str]:
+    """Notes on angles written in radians: every theta_deg of the run sheet, or every
+    theta_m_deg of theta_m.csv, at or below :data:`RADIANS_MAX` with one above 0."""
+    out = []
+    for name, df, col, what in ((RUNS_FILE, runs, "theta_deg", "the inclinations"),
+                                (THETA_M_FILE, theta_m, "theta_m_deg",
+                                 "the angles of maximal stability (20 to 90 deg for a "
+                                 "granular layer)")):
+        if df is None or col not in df or not len(df):
+            continue
+        v = pd.to_numeric(df[col], errors="coerce").dropna()
+        if len(v) and v.max() > 0 and v.max() <= RADIANS_MAX:
+            out.append(f"every {col} in {name} is between {v.min():g} and {v.max():g}: "
+                       f"did you write them in radians? {col} holds {what} in degrees "
+                       f"({v.max():g} rad would be "
+                       f"{np.degrees(v.max()):.4g} deg); the phase diagram and k read them as "
+                       "degrees")
+    return out
+
+
 def _manifest_row(input_, kind, status, reason="", run_id="", line=None):
     return {"input": str(input_), "kind": kind, "run_id": run_id,
             "line": "" if line is None else int(line), "status": status, "reason": reason}
@@ -116,7 +142,8 @@ def ingest_campaign(root, *, reduction: dict | None = None, progress: bool = Tru
         Keep this many (Trace, PeakResult) pairs in ``examples`` for figures, chosen to cover
         both outcomes.
     workers : int, optional
-        Processes reducing shots in parallel (default: one per core); batches smaller than
+        Processes reducing shots in parallel (default: one per core this process may run
+        on, :func:`labkit.pool.available_cpus`); they end with this process. Batches smaller than
         :data:`PARALLEL_MIN_SHOTS` run in this process. Results do not depend on it.
     data_roots : sequence of paths
         Folders besides the campaign folder where waveforms may lie. A campaign is
@@ -172,16 +199,22 @@ def ingest_campaign(root, *, reduction: dict | None = None, progress: bool = Tru
                                       str(v), line=v.line))
 
     roots = [root.resolve()] + [Path(d).resolve() for d in (data_roots or ())]
-    tasks = [(str(root), run._asdict(), setup, params, roots, criteria_features) for run in
-             camp.runs.itertuples(index=False)]
-    referenced = {os.path.abspath(root / t[1]["waveform"]) for t in tasks}
+    runs = [run._asdict() for run in camp.runs.itertuples(index=False)]
+    shared = _shared_waveforms(root, runs)
+    for run in runs:
+        if run["line"] in shared:
+            manifest.append(_manifest_row(run["waveform"], "waveform", "rejected",
+                                          f"{RUNS_FILE} line {run['line']} (run_id "
+                                          f"{run['run_id']!r}): {shared[run['line']]}",
+                                          run["run_id"], run["line"]))
+    tasks = [(str(root), run, setup, params, roots, criteria_features) for run in runs
+             if run["line"] not in shared]
+    referenced = {os.path.abspath(root / r["waveform"]) for r in runs}
     n_workers = _n_workers(workers, len(tasks))
     bar = tqdm(total=len(tasks), desc="ingest", unit="shot", disable=not progress, leave=False)
     rows = []
     if n_workers > 1:
-        ctx = multiprocessing.get_context("fork" if "fork" in
-                                          multiprocessing.get_all_start_methods() else None)
-        with ProcessPoolExecutor(n_workers, mp_context=ctx) as ex:
+        with process_pool(n_workers) as ex:
             results = []
             for r in ex.map(_reduce_one, tasks, chunksize=max(1, len(tasks) // (8 * n_workers))):
                 results.append(r)
@@ -210,15 +243,37 @@ def ingest_campaign(root, *, reduction: dict | None = None, progress: bool = Tru
                                           "not referenced by runs.csv"))
     shots = pd.DataFrame(rows, columns=SHOT_COLUMNS)
     theta_m = camp.theta_m[["W", "theta_m_deg"]].copy()
-    notes = water_content_notes(camp.runs)
+    notes = water_content_notes(camp.runs) + angle_unit_notes(camp.runs, camp.theta_m)
     return IngestResult(camp, shots, pd.DataFrame(manifest, columns=MANIFEST_COLUMNS),
                         theta_m, params, examples, notes=notes, pulses=pulses)
+
+
+def _shared_waveforms(root: Path, runs: list[dict]) -> dict[int, str]:
+    """Run-sheet rows whose waveform file another row names too (after following links and
+    ``..``): line -> the reason, naming every shot that shares it. One file records one shot;
+    two shots on one record would be one impact counted twice (or a copy-paste slip)."""
+    by_file: dict[str, list[dict]] = {}
+    for run in runs:
+        key = os.path.normcase(os.path.realpath(root / str(run["waveform"])))
+        by_file.setdefault(key, []).append(run)
+    out = {}
+    for group in by_file.values():
+        if len(group) < 2:
+            continue
+        names = ", ".join(f"{r['run_id']!r} (line {r['line']}, as {r['waveform']!r})"
+                          if r["waveform"] != group[0]["waveform"] else
+                          f"{r['run_id']!r} (line {r['line']})" for r in group)
+        for r in group:
+            out[r["line"]] = (f"{r['waveform']}: the same file is the waveform of "
+                              f"{len(group)} shots, {names}; one file records one shot: give "
+                              "each shot its own record (or delete the repeated rows)")
+    return out
 
 
 def _n_workers(workers: int | None, n_tasks: int) -> int:
     """Processes for a batch: serial for small batches, where starting workers costs more."""
     if workers is None:
-        workers = os.cpu_count() or 1
+        workers = available_cpus()  # (the affinity mask, where taskset or a scheduler set one)
     return 1 if n_tasks < PARALLEL_MIN_SHOTS else max(1, min(workers, n_tasks))
 
 
@@ -235,8 +290,20 @@ def _read_one(root: Path, rel: str, setup, roots=None):
         raise InputError(path, f"resolves outside {where} (to {path.resolve()}); a campaign "
                          "is self-contained: keep its waveforms inside its folder, or name "
                          "their folder with --data-root", display=rel)
+    try:
+        size_mb = path.stat().st_size / 1e6
+    except OSError:
+        size_mb = 0.0  # (read_waveform names a missing file)
+    limit = getattr(setup, "max_record_mb", 256.0)
+    if size_mb > limit:
+        raise InputError(path, f"{size_mb:.4g} MB, over the {limit:g} MB a record may have "
+                         "(accelerometer.max_record_mb in campaign.toml): a shot's record is "
+                         "read whole into memory, about three times its size; one impact is "
+                         "~0.1 MB at the paper's rate. Raise the limit if this is one record",
+                         display=rel)
     st = read_waveform(path, accel_unit=setup.accel_unit, time_unit=setup.time_unit,
-                       sensitivity_mV_per_mps2=setup.sensitivity_mV_per_mps2)
+                       sensitivity_mV_per_mps2=setup.sensitivity_mV_per_mps2,
+                       channel=setup.channel)
     if len(st) != 1:
         raise InputError(path, f"holds {len(st)} traces; expected one per shot")
     tr = st[0]
@@ -269,6 +336,18 @@ def _text(v) -> str:
     return "" if v is None or (isinstance(v, float) and v != v) else str(v).strip()
 
 
+def _check_finite(res) -> None:
+    """A shot's numbers must be finite to enter the tables and the fits: one bad shot is
+    rejected with its reason, and never costs the report."""
+    bad = {n: getattr(res, n) for n in ("alpha_peak_mps2", "t_peak_s", "onset_s",
+                                         "baseline_mps2", "noise_rms_mps2")
+           if not np.isfinite(getattr(res, n))}
+    if bad:
+        raise ReductionError("the reduction gave non-finite numbers ("
+                             + ", ".join(f"{n} = {v}" for n, v in bad.items())
+                             + "): the record's values overflow the arithmetic")
+
+
 def _reduce_one(task):
     """Read, check and reduce one run-sheet row: (shot row or None, manifest row)."""
     root, run, setup, params, roots, with_features = task
@@ -277,6 +356,7 @@ def _reduce_one(task):
     try:
         path, tr = _read_one(root, run["waveform"], setup, roots)
         res = reduce_trace(tr, params)
+        _check_finite(res)
     except LabkitError as exc:
         # every message names the file one way, relative to the campaign, after the run
         if isinstance(exc, InputError) and exc.path is not None:
@@ -361,12 +441,49 @@ def _csv_text(df: pd.DataFrame) -> str:
     return buf.getvalue()
 
 
+def check_out_dir(out_dir, campaign, option: str = "--out") -> Path:
+    """Refuse an output folder that would write among a campaign's raw files: the campaign
+    folder itself (outputs share names with raw files: theta_m.csv, manifest.csv), or a folder
+    inside it that holds one of its inputs (its waveforms' folder). A fresh folder inside the
+    campaign (``runs/wet/labkit``, as dem's guide writes) is allowed: it holds no input, and a
+    later ingest lists its files as ignored.
+
+    ``campaign``: a :class:`~labkit.io.campaign.Campaign`, or its folder (then read only when
+    ``out_dir`` lies inside it). Returns ``out_dir`` as a Path."""
+    out = Path(out_dir)
+    camp = campaign if isinstance(campaign, Campaign) else None
+    root_given = camp.root if camp is not None else Path(campaign)
+    real, root = out.resolve(), root_given.resolve()
+    if real == root:
+        raise InputError(out, f"{option} is the campaign folder {str(root_given)!r}: labkit "
+                         "never writes into a campaign (shots.csv, manifest.csv and theta_m.csv "
+                         "would overwrite or sit among its raw files); choose a folder outside "
+                         "it")
+    if root not in real.parents:
+        return out
+    if camp is None:
+        camp = load_campaign(root_given)
+    inputs = [root / n for n in (CAMPAIGN_FILE, RUNS_FILE, THETA_M_FILE)] + \
+        [root / str(w) for w in camp.runs["waveform"]]
+    held = [p for p in inputs if real in Path(os.path.abspath(p)).parents
+            or real in p.resolve().parents]
+    if held:
+        rel = os.path.relpath(held[0], root)
+        raise InputError(out, f"{option} lies inside the campaign folder {str(root_given)!r} "
+                         f"and holds {len(held)} of its inputs (e.g. {rel!r}): labkit never "
+                         "writes among a campaign's raw files; choose a folder that holds none "
+                         "(outside the campaign, or a new one such as "
+                         f"{str(Path(root_given) / 'labkit')!r})")
+    return out
+
+
 def write_ingest(result: IngestResult, out_dir) -> dict:
     """Write shots.csv, manifest.csv and theta_m.csv into ``out_dir`` (atomically).
 
-    Returns the paths written.
+    Returns the paths written. An ``out_dir`` that is the campaign folder, or inside it, is
+    refused (:func:`check_out_dir`).
     """
-    out = Path(out_dir)
+    out = check_out_dir(out_dir, result.campaign)
     out.mkdir(parents=True, exist_ok=True)
     paths = {"shots": out / "shots.csv", "manifest": out / "manifest.csv",
              "theta_m": out / "theta_m.csv"}

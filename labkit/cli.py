@@ -224,6 +224,9 @@ def _add_pick(s):
                    help="time unit when the header does not say (default s)")
     s.add_argument("--sensitivity-mv-per-mps2", type=_positive(">0", "mV/(m/s2)"), default=None,
                    help="sensor sensitivity [mV/(m/s2)] for voltage samples")
+    s.add_argument("--channel", default=None, metavar="NAME",
+                   help="the acceleration column (or ObsPy channel code) to read where a file "
+                        "holds several, e.g. acc_z or 'Channel B'")
     s.add_argument("--polarity", choices=["negative", "positive", "any"], default="negative",
                    help="expected sign of the impact spike (default negative)")
     _reduction_args(s)
@@ -428,7 +431,8 @@ def _cmd_pick(a) -> int:
             continue
         try:
             st = read_waveform(path, accel_unit=a.unit, time_unit=a.time_unit,
-                               sensitivity_mV_per_mps2=a.sensitivity_mv_per_mps2)
+                               sensitivity_mV_per_mps2=a.sensitivity_mv_per_mps2,
+                               channel=a.channel)
         except LabkitError as exc:
             docs.append({"file": path, "error": str(exc)})
             n_bad += 1
@@ -461,9 +465,10 @@ def _cmd_pick(a) -> int:
 
 
 def _cmd_ingest(a) -> int:
-    from .campaign import ingest_campaign, late_peak_lines, write_ingest
+    from .campaign import check_out_dir, ingest_campaign, late_peak_lines, write_ingest
 
     t0 = time.perf_counter()
+    check_out_dir(a.out, a.campaign)  # before the work: never into the campaign
     # shots.csv and the manifest only: the criteria's pulse features are not tabulated
     res = ingest_campaign(a.campaign, reduction=_reduction_overrides(a), progress=not a.quiet,
                           data_roots=a.data_root, criteria_features=False)
@@ -605,8 +610,10 @@ def _print_analysis(an, prefix: str):
 def _cmd_report(a, command: str) -> int:
     from .analysis import analyse_campaign
     from .attenuation import AttenuationLaw
+    from .campaign import check_out_dir
     from .report import write_report
 
+    check_out_dir(a.out, a.campaign)  # before the work: never into the campaign
     law = AttenuationLaw.read_json(a.attenuation) if a.attenuation else None
     an = analyse_campaign(a.campaign, law=law, reduction=_reduction_overrides(a),
                           progress=not a.quiet, w_range=tuple(a.w_range), n_draws=a.draws,

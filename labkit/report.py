@@ -9,11 +9,15 @@
 from __future__ import annotations
 
 import base64
+import contextlib
 import html
 import io
 import json
+import os
 import platform
+import shutil
 import sys
+import tempfile
 from datetime import datetime, timezone
 from pathlib import Path
 from urllib.parse import quote
@@ -27,6 +31,7 @@ from .atomic import atomic_write_text
 from .figures import (
     alpha_theta_diagram,
     angle_figure,
+    case_clashes,
     criteria_figure,
     save_figure,
     shot_figures,
@@ -98,14 +103,14 @@ def _figures_of(task):
     from .campaign import _read_one
     from .reduce import reduce_trace
 
-    root, setup, params, rows, out_dir = task
+    root, setup, params, rows, out_dir, clashes = task
 
     def shots():
         for rid, wf, outcome in rows:
             _, tr = _read_one(root, wf, setup)
             yield rid, tr, reduce_trace(tr, params), outcome
 
-    return len(shot_figures(shots(), out_dir))
+    return len(shot_figures(shots(), out_dir, clashes=clashes))
 
 
 def write_shot_figures(ing, out_dir, workers: int | None = None) -> int:
@@ -114,22 +119,19 @@ def write_shot_figures(ing, out_dir, workers: int | None = None) -> int:
     labkit.campaign.PARALLEL_MIN_SHOTS shots or more, as ingest reduces them (measured on the
     2-core AMD EPYC, otherwise idle: 924 shots' figures in 83 s on one process, 42-44 s on
     two). Returns how many were drawn."""
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-
     from .campaign import _n_workers
+    from .pool import process_pool
 
     rows = [(r.run_id, r.waveform, r.outcome) for r in ing.shots.itertuples()]
+    clashes = case_clashes(ing.shots["run_id"])
     n = _n_workers(workers, len(rows))
     if n <= 1:
-        return len(shot_figures(_all_shots(ing), out_dir))
+        return len(shot_figures(_all_shots(ing), out_dir, clashes=clashes))
     Path(out_dir).mkdir(parents=True, exist_ok=True)
     size = -(-len(rows) // (4 * n))  # a few chunks a worker: they finish together
-    tasks = [(ing.campaign.root, ing.campaign.setup, ing.params, rows[i:i + size], out_dir)
-             for i in range(0, len(rows), size)]
-    ctx = multiprocessing.get_context("fork" if "fork" in
-                                      multiprocessing.get_all_start_methods() else None)
-    with ProcessPoolExecutor(n, mp_context=ctx) as ex:
+    tasks = [(ing.campaign.root, ing.campaign.setup, ing.params, rows[i:i + size], out_dir,
+              clashes) for i in range(0, len(rows), size)]
+    with process_pool(n) as ex:  # (its workers end with this process)
         return sum(ex.map(_figures_of, tasks))
 
 
@@ -241,10 +243,101 @@ def _in_fit(run_id, used, a: Analysis) -> str:
     return "no"
 
 
+#: Written last into a report's folder, when every file of it is in place: what the report
+#: holds (``files``, relative paths), the command and the time. A folder without it holds an
+#: incomplete report (one killed while its files were moved into place).
+REPORT_MARKER = ".labkit-report.json"
+#: Prefix of the hidden folder inside --out where a report is written before it is moved into
+#: place (one left by a killed report is removed by the next).
+STAGING_PREFIX = ".labkit-staging-"
+
+
+@contextlib.contextmanager
+def _folder_lock(out: Path):
+    """Hold an exclusive lock on the folder ``out`` (``flock`` on the folder itself: released
+    by the kernel when the process ends, however it ends); refuse when another process holds
+    it."""
+    from .errors import InputError
+
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - (Windows: no lock)
+        yield
+        return
+    fd = os.open(out, os.O_RDONLY)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise InputError(out, "another labkit report is being written into this folder "
+                             "now; two reports into one --out would mix their files: wait "
+                             "for it to end, or choose another --out") from None
+        yield
+    finally:
+        os.close(fd)
+
+
+def _previous_files(out: Path) -> set[str]:
+    """The files the last complete report in ``out`` wrote (its marker's list), and every
+    per-shot figure in ``shots/`` (labkit's own folder)."""
+    names = set()
+    try:
+        doc = json.loads((out / REPORT_MARKER).read_text("utf-8"))
+        names = {str(n) for n in doc.get("files", []) if isinstance(n, str)}
+    except (OSError, ValueError, AttributeError):
+        pass
+    names |= {f"shots/{p.name}" for p in (out / "shots").glob("*.png")}
+    # never outside the folder, whatever a marker says
+    return {n for n in names if not Path(n).is_absolute() and ".." not in Path(n).parts}
+
+
 def write_report(a: Analysis, out_dir, *, title: str | None = None, command: str = "") -> dict:
-    """Write the report of an analysis into ``out_dir``; return the paths written."""
-    out = Path(out_dir)
+    """Write the report of an analysis into ``out_dir``; return the paths written.
+
+    The folder stays consistent: the report is written into a hidden folder inside
+    ``out_dir`` (:data:`STAGING_PREFIX`), then its files are moved into place; the files of
+    the previous report that this one does not write (per-shot figures of shots no longer
+    accepted) are removed, and nothing else is; :data:`REPORT_MARKER` is written last (a
+    folder without it holds an incomplete report). A second report into the same folder while
+    one is being written is refused. An ``out_dir`` among the campaign's raw files is refused
+    (:func:`labkit.campaign.check_out_dir`)."""
+    from .atomic import fsync_dir
+    from .campaign import check_out_dir
+
+    out = check_out_dir(out_dir, a.ingest.campaign)
     out.mkdir(parents=True, exist_ok=True)
+    with _folder_lock(out):
+        for old in out.glob(STAGING_PREFIX + "*"):  # left by a killed report
+            shutil.rmtree(old, ignore_errors=True)
+        stage = Path(tempfile.mkdtemp(prefix=STAGING_PREFIX, dir=out))
+        try:
+            staged = _write_report_files(a, stage, title=title, command=command)
+            written = sorted(p.relative_to(stage).as_posix() for p in stage.rglob("*")
+                             if p.is_file())
+            previous = _previous_files(out)
+            # from here until the marker is written, the folder holds an incomplete report
+            (out / REPORT_MARKER).unlink(missing_ok=True)
+            for rel in written:
+                (out / rel).parent.mkdir(parents=True, exist_ok=True)
+                os.replace(stage / rel, out / rel)
+            for rel in sorted(previous - set(written)):
+                p = out / rel
+                if p.is_file() or p.is_symlink():
+                    p.unlink()
+            for d in {(out / rel).parent for rel in written} | {out}:
+                fsync_dir(d)
+            atomic_write_text(out / REPORT_MARKER, json.dumps(
+                {"complete": True, "files": written, "command": command,
+                 "written_utc": datetime.now(timezone.utc).isoformat(timespec="seconds")},
+                indent=1) + "\n")
+        finally:
+            shutil.rmtree(stage, ignore_errors=True)
+    return {name: out / p.relative_to(stage) for name, p in staged.items()}
+
+
+def _write_report_files(a: Analysis, out: Path, *, title: str | None = None,
+                        command: str = "") -> dict:
+    """Every file of the report, into the (empty, staging) folder ``out``."""
     ing = a.ingest
     setup = ing.campaign.setup
     g = setup.gravity_mps2
@@ -357,8 +450,9 @@ def write_report(a: Analysis, out_dir, *, title: str | None = None, command: str
     else:
         cons_text = ("Plateau consistency: fewer than two water contents with repeated "
                      "measurements in the range; not tested.")
+    clashes = case_clashes(ing.shots["run_id"])
     shot_rows = "".join(
-        f"<tr><td><a href='shots/{quote(shot_file_name(r.run_id))}'>"
+        f"<tr><td><a href='shots/{quote(shot_file_name(r.run_id, clashes=clashes))}'>"
         f"{html.escape(str(r.run_id))}</a></td><td>{readable(r.W)}</td>"
         f"<td>{readable(r.theta_deg)}</td><td>{readable(r.speed_mps)}</td>"
         f"<td>{readable(r.alpha_peak_mps2)}</td>"

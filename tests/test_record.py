@@ -18,7 +18,7 @@ import pytest
 
 from labkit.analysis import interval_note
 from labkit.campaign import fit_mask
-from labkit.model import collapse_margin, fit_k_from_shots, theta_m_at, theta_m_table
+from labkit.model import collapse_margin, fit_k_from_shots
 
 REC = Path(__file__).resolve().parents[1] / "reports" / "dem_wet"
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import csv
 import hashlib
 import io
+import math
 import re
 import tomllib
 from dataclasses import dataclass, field
@@ -53,6 +54,8 @@ class Setup:
     sensitivity_mV_per_mps2: float | None = None
     polarity: int = -1
     clip_level_mps2: float | None = None
+    channel: str | None = None
+    max_record_mb: float = 256.0
     reduction: dict = field(default_factory=dict)
     name: str = ""
 
@@ -65,6 +68,31 @@ def _sha256(path: Path) -> str:
     return h.hexdigest()
 
 
+def read_table_text(path: Path) -> str:
+    """The text of a campaign's own file (campaign.toml, runs.csv, theta_m.csv): UTF-8, with or
+    without a BOM, or UTF-16 with its BOM (Excel writes both). A file in another encoding is
+    refused naming its line; anything but a regular file (a FIFO would block forever, a
+    device would never end) is refused unread."""
+    if not path.is_file():
+        raise InputError(path, "not a regular file; expected a text file")
+    raw = path.read_bytes()
+    if raw.startswith((b"\xff\xfe", b"\xfe\xff")):
+        try:
+            return raw.decode("utf-16")
+        except UnicodeDecodeError as exc:
+            raise InputError(path, f"starts with a UTF-16 mark but is not UTF-16 ({exc.reason} "
+                             f"at byte {exc.start})") from None
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = raw.count(b"\n", 0, exc.start) + 1
+        byte = raw[exc.start:exc.start + 1].hex()
+        guess = raw[exc.start:exc.start + 1].decode("latin-1")
+        raise InputError(path, f"not UTF-8: byte 0x{byte} ({guess!r} in Latin-1); save it as "
+                         "UTF-8 (or UTF-16: a spreadsheet's 'CSV UTF-8' or 'Unicode text')",
+                         row=line) from None
+
+
 def read_setup(path) -> tuple[Setup, dict]:
     """Parse and validate ``campaign.toml``; return the SI :class:`Setup` and the raw dict.
 
@@ -73,11 +101,22 @@ def read_setup(path) -> tuple[Setup, dict]:
     if not path.exists():
         raise InputError(path, "missing; every campaign folder needs a campaign.toml "
                          "(see raw_data_schema/campaign.schema.json)")
-    text = path.read_text("utf-8-sig")
+    text = read_table_text(path)
     try:
         doc = tomllib.loads(text)
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+    except tomllib.TOMLDecodeError as exc:
         raise InputError(path, f"not valid TOML: {exc}") from None
+    except RecursionError:
+        raise InputError(path, "not valid TOML: its tables or arrays are nested too deeply to "
+                         "read") from None
+    nonfinite = _non_finite(doc)
+    if nonfinite:
+        msgs = [f"key '{k}': {v!r} is not a finite number; expected a number (TOML's nan "
+                "and inf are not values of a set-up)" for k, v in nonfinite]
+        msgs = [m if i == 0 or _toml_line(text, k) is None else
+                f"line {_toml_line(text, k)}: {m}"
+                for i, (m, (k, _)) in enumerate(zip(msgs, nonfinite, strict=True))]
+        raise InputError(path, "; ".join(msgs), row=_toml_line(text, nonfinite[0][0]))
     violations = raw_data_schema.validate_document(doc, "campaign", str(path))
     if violations:
         msgs = []
@@ -93,6 +132,13 @@ def read_setup(path) -> tuple[Setup, dict]:
         raise InputError(path, "; ".join(msgs),
                          row=_toml_line(text, first.field) if first.field else None)
     s, a = doc["setup"], doc["accelerometer"]
+    z_tilde = s["layer_thickness_mm"] / s["grain_diameter_mm"]
+    if not Z_TILDE_RANGE[0] <= z_tilde <= Z_TILDE_RANGE[1]:
+        raise InputError(path, f"key 'setup.layer_thickness_mm' ({s['layer_thickness_mm']:g}) "
+                         f"over 'setup.grain_diameter_mm' ({s['grain_diameter_mm']:g}) is "
+                         f"Z/d_g = {z_tilde:.3g} grains: expected {Z_TILDE_RANGE[0]:g} to "
+                         f"{Z_TILDE_RANGE[1]:g} (the paper's layer: 70)",
+                         row=_toml_line(text, "setup.layer_thickness_mm"))
     setup = Setup(
         grain_diameter_m=s["grain_diameter_mm"] * MM_TO_M,
         container_width_m=s["container_width_mm"] * MM_TO_M,
@@ -112,10 +158,32 @@ def read_setup(path) -> tuple[Setup, dict]:
         sensitivity_mV_per_mps2=a.get("sensitivity_mV_per_mps2"),
         polarity=-1 if a.get("polarity", "negative") == "negative" else 1,
         clip_level_mps2=a.get("clip_level_mps2"),
+        channel=a.get("channel"),
+        max_record_mb=float(a.get("max_record_mb", 256.0)),
         reduction=dict(doc.get("reduction", {})),
         name=doc.get("campaign", {}).get("name", path.parent.name),
     )
     return setup, doc
+
+
+#: Layer thicknesses a campaign may have, in grains (Z/d_g) [-]: at least one grain, and
+#: at most 1e5 (the paper's layer: 70); beyond them the attenuation law's numbers overflow.
+Z_TILDE_RANGE = (1.0, 1e5)
+
+
+def _non_finite(doc, prefix: str = "") -> list[tuple[str, float]]:
+    """``(dotted key, value)`` of every nan or inf number in a parsed TOML document (a JSON
+    Schema's bounds do not catch NaN: every comparison with it is false)."""
+    out = []
+    items = doc.items() if isinstance(doc, dict) else enumerate(doc)
+    for k, v in items:
+        key = f"{prefix}.{k}" if prefix and isinstance(doc, dict) else (
+            str(k) if isinstance(doc, dict) else prefix)
+        if isinstance(v, float) and not math.isfinite(v):
+            out.append((key, v))
+        elif isinstance(v, dict | list):
+            out += _non_finite(v, key)
+    return out
 
 
 def _toml_line(text: str, dotted: str) -> int | None:
@@ -152,11 +220,56 @@ def _sniff_separator(header_line: str, fields: list[str]) -> str | None:
     return best
 
 
+def _split_header(line: str, sep: str) -> list[str]:
+    return next(csv.reader([line], delimiter=sep), [])
+
+
+def _csv_records(path: Path, text: str, sep: str, n_columns: int):
+    """``(line, row)`` of each record of a CSV text, ``line`` the 1-based line it starts on.
+
+    A quoted cell may hold a line break (a spreadsheet writes one for a note on two lines), but
+    a quote left open swallows every row after it into one cell: a cell whose lines would
+    themselves be rows of the table, or one that runs to the end of the file, is refused with
+    the line where its quote opened."""
+    reader = csv.reader(io.StringIO(text), delimiter=sep)
+    out = []
+    start = 1
+    while True:
+        try:
+            row = next(reader)
+        except StopIteration:
+            break
+        except csv.Error as exc:  # e.g. a cell longer than the csv module's 128 KiB limit
+            raise InputError(path, f"cannot read the row that starts here ({exc}): a quote "
+                             "opened on this line and never closed? Close it (a quote inside "
+                             'a cell is written twice: "")', row=start) from None
+        end = reader.line_num
+        if end > start:
+            for j, cell in enumerate(row):
+                if "\n" not in cell:
+                    continue
+                inner = cell.split("\n")[1:]
+                rowlike = [k for k, ln in enumerate(inner)
+                           if len(_split_header(ln, sep)) >= n_columns > 1]
+                unclosed = text.count('"') % 2 == 1  # (a quote in a cell is doubled)
+                if rowlike or unclosed:
+                    first = start + 1 + (rowlike[0] if rowlike else 0)
+                    raise InputError(
+                        path, f"a quoted cell (column {j + 1}) opens on this line and is not "
+                        f"closed on it: it runs to line {end} and swallows "
+                        f"{end - start} line(s) that would be rows of their own, from line "
+                        f"{first} ({inner[rowlike[0] if rowlike else 0][:60]!r}); close the "
+                        'quote (a quote inside a cell is written twice: "")', row=start)
+        out.append((start, row))
+        start = end + 1
+    return out
+
+
 def _read_table(path: Path, name: str):
     if not path.exists():
         raise InputError(path, f"missing; expected the {name} table "
                          f"(see raw_data_schema/{name}.schema.json)")
-    text = path.read_text("utf-8-sig")
+    text = read_table_text(path)
     if not text.strip():
         raise InputError(path, "empty file; expected a header row and data rows")
     fields = [f["name"] for f in raw_data_schema.load_schema(name)["fields"]]
@@ -173,9 +286,10 @@ def _read_table(path: Path, name: str):
                          "',', ';' or a tab as the separator it names none of the columns "
                          f"{required} (found {seen}); expected e.g. "
                          f"'{','.join(required)}'", row=header_idx + 1)
-    rows = [r for r in csv.reader(io.StringIO(text), delimiter=sep)]
-    # blank lines are allowed anywhere; keep line numbers right
-    numbered = [(i + 1, r) for i, r in enumerate(rows) if any(c.strip() for c in r)]
+    # blank lines are allowed anywhere, and a quoted cell may span lines: each row keeps the
+    # line it starts on
+    numbered = [(ln, r) for ln, r in _csv_records(path, text, sep, len(_split_header(
+        lines_all[header_idx], sep))) if any(c.strip() for c in r)]
     header_line, header = numbered[0]
     data = [r for _, r in numbered[1:]]
     lines = [ln for ln, _ in numbered[1:]]
@@ -202,6 +316,11 @@ def _read_table(path: Path, name: str):
     return records, row_v, {"separator": sep, "decimal": decimal, "raw": raw_by_line}
 
 
+#: Values of runs.csv's exclude column that mean "not excluded" (a spreadsheet's boolean
+#: column, written FALSE; a 0 or a no), compared without case: any other value is the reason.
+NOT_EXCLUDED = frozenset({"false", "no", "0", "n", "f"})
+
+
 def load_runs(path):
     """Read and validate ``runs.csv``.
 
@@ -217,6 +336,9 @@ def load_runs(path):
     records, row_v, info = _read_table(path, "runs")
     cols = [f["name"] for f in raw_data_schema.load_schema("runs")["fields"]]
     df = pd.DataFrame([{**rec, "line": ln} for ln, rec in records], columns=cols + ["line"])
+    if "exclude" in df:  # a spreadsheet's boolean FALSE is no reason to leave a shot out
+        no = df["exclude"].fillna("").astype(str).str.strip().str.lower().isin(NOT_EXCLUDED)
+        df.loc[no, "exclude"] = None
     df.attrs.update(separator=info["separator"], decimal=info["decimal"],
                     raw_run_id={ln: r.get("run_id", "").strip() for ln, r in info["raw"].items()})
     return df, row_v

@@ -125,8 +125,42 @@ def _looks_numeric(s: str) -> bool:
         return False
 
 
-def sniff_lab_csv(path, head: bytes | None = None) -> CsvLayout:
-    """Find the header row, separator, decimal mark, columns and units of a lab CSV."""
+def _bare_name(name: str) -> str:
+    """A column name without its unit: ``acc_z [m/s^2]`` -> ``acc_z``."""
+    return _UNIT_BRACKET.sub("", name).strip().lower()
+
+
+def _accel_column(path, fields: list[str], t_idx: int, channel: str | None,
+                  line: int) -> int | None:
+    """The acceleration column of a header: the one named ``channel`` (with or without its
+    unit), else the only column named like an acceleration; several such columns (``acc_x``,
+    ``acc_y``, ``acc_z``; ``Channel A``, ``Channel B``) are an error that names them."""
+    if channel is not None:
+        want = channel.strip().lower()
+        hits = [j for j, f in enumerate(fields) if j != t_idx
+                and (f.strip().lower() == want or _bare_name(f) == _bare_name(want))]
+        if len(hits) == 1:
+            return hits[0]
+        others = [f for j, f in enumerate(fields) if j != t_idx]
+        raise InputError(path, f"{'no' if not hits else 'more than one'} column named "
+                         f"{channel!r} (accelerometer.channel); the header's columns besides "
+                         f"time are {others}", row=line, field=channel)
+    cands = [j for j, f in enumerate(fields) if j != t_idx and _ACCEL_NAME.match(f)]
+    if len(cands) > 1:
+        names = [fields[j] for j in cands]
+        raise InputError(path, f"{len(cands)} columns could be the acceleration: {names}; "
+                         "name the one to read (the vertical axis, the container's "
+                         "accelerometer) with accelerometer.channel in campaign.toml (e.g. "
+                         f"channel = {_UNIT_BRACKET.sub('', names[-1]).strip()!r}; "
+                         "--channel for labkit pick)",
+                         row=line)
+    return cands[0] if cands else None
+
+
+def sniff_lab_csv(path, head: bytes | None = None, channel: str | None = None) -> CsvLayout:
+    """Find the header row, separator, decimal mark, columns and units of a lab CSV.
+
+    ``channel``: the name of the acceleration column to read, where a file has several."""
     path = Path(path)
     if head is None:
         with open(path, "rb") as fh:
@@ -144,10 +178,10 @@ def sniff_lab_csv(path, head: bytes | None = None) -> CsvLayout:
                 continue
             fields = _split(line, sep)
             t_idx = next((j for j, f in enumerate(fields) if _TIME_NAME.match(f)), None)
-            a_idx = next((j for j, f in enumerate(fields)
-                          if j != t_idx and _ACCEL_NAME.match(f)), None)
-            if t_idx is None or a_idx is None:
+            if t_idx is None or not any(j != t_idx and _ACCEL_NAME.match(f)
+                                        for j, f in enumerate(fields)):
                 continue
+            a_idx = _accel_column(path, fields, t_idx, channel, i + 1)
             t_unit = _unit_from_name(fields[t_idx], "time")
             a_unit = _unit_from_name(fields[a_idx], "accel")
             data_i = i + 1
@@ -198,8 +232,37 @@ def _first_bad_line(path, layout: CsvLayout, col: int) -> tuple[int, str] | None
     return None
 
 
+def _time_too_coarse(t_raw: np.ndarray) -> bool:
+    """Whether float64 resolves the time column's steps poorly: stamps so large (Unix-epoch
+    seconds, ~1.7e9) that their spacing is over 1e-4 of a step, so that the uniformity test
+    would see rounding as jitter."""
+    step = abs(t_raw[-1] - t_raw[0]) / max(len(t_raw) - 1, 1)
+    return bool(step > 0 and np.spacing(max(abs(t_raw[0]), abs(t_raw[-1]))) > 1e-4 * step)
+
+
+def _exact_time_offsets(path, layout: CsvLayout, n: int) -> np.ndarray:
+    """Each time stamp minus the first, computed on the text (decimal arithmetic), in the
+    file's time unit: exact where the stamps themselves exceed float64's resolution."""
+    from decimal import Decimal, InvalidOperation
+
+    df = pd.read_csv(path, sep=layout.sep, header=None, skiprows=layout.data_line - 1,
+                     usecols=[layout.time_col], dtype=str, encoding=layout.encoding,
+                     engine="c", skip_blank_lines=False, keep_default_na=False, nrows=n)
+    text = df.iloc[:, 0].astype(str).str.strip()
+    if layout.decimal == ",":
+        text = text.str.replace(",", ".", regex=False)
+    try:
+        vals = [Decimal(v) for v in text]
+    except InvalidOperation:  # (cannot be: the column parsed as numbers)
+        raise InputError(path, "cannot read the time column as decimals",
+                         field=layout.time_name) from None
+    v0 = vals[0]
+    return np.array([float(v - v0) for v in vals], dtype=np.float64)
+
+
 def read_lab_csv(path, *, accel_unit: str | None = None, time_unit: str | None = None,
-                 sensitivity_mV_per_mps2: float | None = None) -> Trace:
+                 sensitivity_mV_per_mps2: float | None = None,
+                 channel: str | None = None) -> Trace:
     """Read a lab CSV export into an ObsPy Trace in m/s2.
 
     Parameters
@@ -213,6 +276,10 @@ def read_lab_csv(path, *, accel_unit: str | None = None, time_unit: str | None =
         Unit of the time column when the file does not say (``s``, ``ms``, ``us``).
     sensitivity_mV_per_mps2 : float, optional
         Sensor sensitivity [mV/(m/s2)], needed when samples are voltages.
+    channel : str, optional
+        Name of the acceleration column to read (with or without its unit: ``acc_z``,
+        ``Channel B``). Required where the header names several acceleration-like columns;
+        when given, a file without that column is an error.
 
     Returns
     -------
@@ -230,7 +297,7 @@ def read_lab_csv(path, *, accel_unit: str | None = None, time_unit: str | None =
     path = Path(path)
     with open(path, "rb") as fh:
         head = fh.read(HEAD_BYTES)
-    layout = sniff_lab_csv(path, head)
+    layout = sniff_lab_csv(path, head, channel=channel)
     t_unit = layout.time_unit or time_unit
     a_unit = layout.accel_unit or accel_unit
     if t_unit is None:
@@ -296,13 +363,18 @@ def read_lab_csv(path, *, accel_unit: str | None = None, time_unit: str | None =
         raise InputError(path, "the last row has no acceleration value (truncated file?)",
                          row=layout.data_line + n - 1, field=layout.accel_name)
     t = t_raw * tf
-    dt = np.diff(t)
+    t_off = None
+    if _time_too_coarse(t_raw):  # Unix-epoch stamps: float64 keeps only ~0.2 us of them
+        t_off = _exact_time_offsets(path, layout, n)
+    dt = np.diff(t) if t_off is None else np.diff(t_off * tf)
     nonpos = dt <= 0
     if nonpos.any():
         k = int(np.argmax(nonpos))
-        raise InputError(path, f"time is not increasing: {t_raw[k + 1]!r} after {t_raw[k]!r}",
+        raise InputError(path, f"time is not increasing: {float(t_raw[k + 1])!r} after "
+                         f"{float(t_raw[k])!r}",
                          row=layout.data_line + k + 1, field=layout.time_name)
-    step = (t[-1] - t[0]) / (n - 1)  # fast check against the mean step...
+    span = (t[-1] - t[0]) if t_off is None else float(t_off[-1] * tf)
+    step = span / (n - 1)  # fast check against the mean step...
     dev = np.abs(dt - step) > UNIFORM_TIME_RTOL * step
     if dev.any():  # ...and the culprit found against the median step
         step = float(np.median(dt))
@@ -311,7 +383,7 @@ def read_lab_csv(path, *, accel_unit: str | None = None, time_unit: str | None =
         raise InputError(path, f"time is not uniformly sampled: step {dt[k]:.6g} s against the "
                          f"median step {step:.6g} s", row=layout.data_line + k + 1,
                          field=layout.time_name)
-    fs = (n - 1) / (t[-1] - t[0])
+    fs = (n - 1) / span
     tr = Trace(data=np.ascontiguousarray(a_raw * af if af != 1.0 else a_raw, dtype=np.float64))
     tr.stats.sampling_rate = fs
     tr.stats.starttime = UTCDateTime(float(t[0]))
