@@ -111,8 +111,8 @@ def separating_at(fit: ShotFit, html: bool = False) -> str:
     shot's own theta_m (interpolated in W), whose mean the fit reports."""
     name = "&theta;<sub>m</sub>" if html else "theta_m"
     if fit.theta_m_per_shot:
-        return (f"at each shot's own {name}, interpolated in W (their mean "
-                f"{fit.theta_m_deg:.4g} deg)")
+        return (f"at each shot's own {name} (interpolated in W, or the run sheet's; their "
+                f"mean {fit.theta_m_deg:.4g} deg)")
     return f"at {name} = {fit.theta_m_deg:.4g} deg"
 
 
