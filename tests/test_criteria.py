@@ -309,7 +309,7 @@ def test_criteria_cli_json_on_a_newmark_campaign(tmp_path, capsys):
     assert "verdict: newmark is preferred" in text and "misclassified" in text
     # the adaptive design's next shots: six rows, each a recorded run at a new inclination
     assert "next shots: 6 shots where the criteria disagree most" in text
-    rows = text.split("P(collapse) peak / newmark / impulse / arias")[1].splitlines()[1:7]
+    rows = text.split("P(collapse) angle / peak / newmark / impulse / arias")[1].splitlines()[1:7]
     runs = {s["run_id"] for s in truth["shots"]}
     assert len(rows) == 6 and all(r.split()[0] in runs for r in rows)
     assert main(["criteria", str(tmp_path / "c"), "--quiet", "--json", "--next", "3"]) == 0
@@ -319,7 +319,7 @@ def test_criteria_cli_json_on_a_newmark_campaign(tmp_path, capsys):
     assert len(tm) == 1  # the plateau's theta_m, one for every shot: theta = theta_m - below
     assert tm.pop() == pytest.approx(truth["theta_m_plateau_deg"], abs=1.0)
     for r in nxt["shots"]:
-        assert set(r["p_collapse"]) == {"peak", "newmark", "impulse", "arias"}
+        assert set(r["p_collapse"]) == {"angle", "peak", "newmark", "impulse", "arias"}
         assert 0 <= r["below_theta_m_deg"] <= 6 and r["like"] in runs
     with pytest.raises(SystemExit) as exc:
         main(["criteria", str(tmp_path / "c"), "--next", "-1"])
