@@ -133,8 +133,12 @@ def _fig_k_depth(rows, out: Path) -> Path:
                     label=_once(ax, "k from the shots: labkit's 68 % interval"))
         elif lo is not None or hi is not None:  # one-sided: a bound, drawn as an arrow
             b = lo if lo is not None else hi
-            ax.annotate("", xy=(zs, b * (3 if lo is not None else 1 / 3)), xytext=(zs, b),
+            tip = b * (3 if lo is not None else 1 / 3)
+            ax.annotate("", xy=(zs, tip), xytext=(zs, b),
                         arrowprops=dict(arrowstyle="->", color="C3", lw=1.5))
+            ax.plot([zs], [b], "_", color="C3", ms=12, mew=2.5,
+                    label=_once(ax, "k from the shots: a one-sided 68 % bound (arrow)"))
+            ax.plot([zs], [tip], alpha=0)  # (the arrow's tip inside the axes)
         if r["k_shots"] is not None:  # (none where the outcomes are separated: a bound only)
             ax.plot(zs, r["k_shots"], "o", color="C3", mfc="white", ms=6,
                     label=_once(ax, "k from the shots: maximum likelihood"))
