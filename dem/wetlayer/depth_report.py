@@ -231,8 +231,10 @@ def _criteria_said(r) -> str:
     cj = json.loads(p.read_text())
     if cj.get("preferred") is None:
         return cj.get("verdict", "-")
-    return (f"{cj['preferred']} preferred" if cj["distinguishable"] else
-            f"cannot tell apart ({cj['verdict'].split(': ', 1)[-1]})")
+    tied = (cj.get("selection") or {}).get("tied") or []
+    name = "the inclination alone" if cj["preferred"] == "angle" else cj["preferred"]
+    return (f"{name} preferred (the simplest no richer criterion rejects)"
+            + (f"; {', '.join(tied)} not told apart from it" if tied else ""))
 
 
 def _slide_said(r) -> str:
