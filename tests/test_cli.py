@@ -181,13 +181,14 @@ def test_synth_then_report(tmp_path, capsys):
     out = tmp_path / "r"
     assert main(["report", str(camp), "--out", str(out), "--draws", "5000", "--quiet"]) == 0
     html = (out / "index.html").read_text()
-    # the two phase diagrams, the example waveforms and the criteria figure (issue 24)
-    assert html.count("data:image/png;base64,") == 4
+    # the two phase diagrams, the example waveforms, the criteria figure (issue 24) and the
+    # inclination alone's (issue 35)
+    assert html.count("data:image/png;base64,") == 5
     k = json.loads((out / "k.json").read_text())
     assert round(k["k_attenuation"]["linear"]["k"], 3) == 0.034
     for name in ("shots.csv", "manifest.csv", "theta_m_table.csv", "conditions.csv",
                  "k_budget.csv", "phase_theta_W.svg", "phase_alpha_theta.png", "waveforms.png",
-                 "criteria.json", "criteria_shots.csv", "criteria.png"):
+                 "criteria.json", "criteria_shots.csv", "criteria.png", "criteria_angle.png"):
         assert (out / name).stat().st_size > 0
 
 
