@@ -104,7 +104,7 @@ def test_a_separated_bound_says_at_which_theta_m():
     fit = fit_k_from_shots(a, th, col, tm)
     assert fit.status == "separated" and fit.theta_m_per_shot
     text = k_shots_text(fit)
-    assert "at each shot's own theta_m, interpolated in W (their mean 69.2 deg)" in text
+    assert "at each shot's own theta_m (interpolated in W, or the run sheet's; their mean 69.2 deg)" in text
     assert "at theta_m =" not in text
     from labkit.report import _bound_caption
 
