@@ -84,6 +84,14 @@ def k_shots_text(fit: ShotFit) -> str:
             f"(maximum likelihood, n = {fit.n}; threshold scatter s = {_g(fit.s_mps2)} m/s2)")
 
 
+def bound_text(r: dict, fmt=_g) -> str:
+    """An interval row (k_interval's: ``bound``, ``k_low``, ``k_high``) in words, one-sided
+    where it is ("k < 0.012"), each number through ``fmt``."""
+    return (f"k < {fmt(r['k_high'])}" if r["bound"] == "upper" else
+            f"k > {fmt(r['k_low'])}" if r["bound"] == "lower" else
+            f"{fmt(r['k_low'])} - {fmt(r['k_high'])}")
+
+
 def prior_text(fit: ShotFit, full: bool = True) -> str | None:
     """The prior on k and how far the interval moves under others, in words (None where
     nothing was integrated); ``full``: every alternative's interval too."""
@@ -93,16 +101,11 @@ def prior_text(fit: ShotFit, full: bool = True) -> str | None:
         return None
     worst = max(alts, key=lambda r: r["shift"] if np.isfinite(r["shift"]) else -1)
 
-    def iv(r):
-        return (f"k < {_g(r['k_high'])}" if r["bound"] == "upper" else
-                f"k > {_g(r['k_low'])}" if r["bound"] == "lower" else
-                f"{_g(r['k_low'])} - {_g(r['k_high'])}")
-
     return (f"Prior: {fit.prior} (k is the fraction of the sensor's acceleration the layer "
             "takes, at most 1; uniform so that k -> 0, the inclination alone, needs no cut-off), "
             "s uniform on (0, s_max]. Under other priors the interval moves by at most "
-            f"{worst['shift']:.2f} of its width ({worst['prior']}: {iv(worst)})"
-            + ("; " + "; ".join(f"{r['prior']}: {iv(r)}" for r in alts if r is not worst)
+            f"{worst['shift']:.2f} of its width ({worst['prior']}: {bound_text(worst)})"
+            + ("; " + "; ".join(f"{r['prior']}: {bound_text(r)}" for r in alts if r is not worst)
                if full else "") + ".")
 
 
@@ -387,7 +390,7 @@ def criteria_design(an: Analysis, cmp: dict, n: int, seed: int = 0) -> dict:
 
 def interval_note(fit) -> str | None:
     """What to say when a fitted k lies outside its own interval (None when it does not)."""
-    if fit.status != "fit" or fit.k_low <= fit.k <= fit.k_high:
+    if not fit.ml_outside_interval:
         return None
     return (f"The maximum-likelihood k = {fit.k:.4g} (with the scatter s = {fit.s_mps2:.3g} "
             f"m/s2) lies outside its own {fit.level:.0%} interval {fit.k_low:.4g} - "

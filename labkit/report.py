@@ -26,7 +26,7 @@ import numpy as np
 import pandas as pd
 
 from . import __version__
-from .analysis import Analysis, json_safe, k_shots_text, prior_text, separating_at
+from .analysis import Analysis, bound_text, json_safe, k_shots_text, prior_text, separating_at
 from .atomic import atomic_write_text
 from .figures import (
     alpha_theta_diagram,
@@ -409,14 +409,10 @@ def _write_report_files(a: Analysis, out: Path, *, title: str | None = None,
     sens = (fit.prior_sensitivity or {}).get("alternatives") or []
     sens_html = ""
     if sens:
-        def _iv(r):
-            return (f"k < {readable(r['k_high'])}" if r["bound"] == "upper" else
-                    f"k > {readable(r['k_low'])}" if r["bound"] == "lower" else
-                    f"{readable(r['k_low'])} - {readable(r['k_high'])}")
         base = fit.prior_sensitivity["default"]
-        rows_s = [{"prior": base["prior"] + " (the one used)", "interval": _iv(base),
+        rows_s = [{"prior": base["prior"] + " (the one used)", "interval": bound_text(base, readable),
                    "moves by (of its width)": "-"}]
-        rows_s += [{"prior": r["prior"], "interval": _iv(r),
+        rows_s += [{"prior": r["prior"], "interval": bound_text(r, readable),
                     "moves by (of its width)": f"{r['shift']:.2f}"} for r in sens]
         sens_html = ("<p>The interval under other priors (k.json: "
                      "<code>prior_sensitivity</code>):</p>" + _table(pd.DataFrame(rows_s)))

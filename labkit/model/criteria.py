@@ -707,13 +707,9 @@ def fit_criterion(name: str, features, theta_deg, collapse, theta_m_deg,
         # (shot_likelihood_k: s and theta_m integrated out, k uniform on (0, k_top], one-
         # sided where the shots allow an end), the same computation, so the peak row's
         # interval is k from the shots'. Arias' c has no bound of its own: its top is the c
-        # at which some shot's c sqrt(I_a) reaches K_TOP x its alpha_peak.
-        c_top = K_TOP
-        if name == "arias":
-            ok_m = meas > 0
-            c_top = K_TOP * float(np.max(alpha[ok_m] / meas[ok_m])) if ok_m.any() else K_TOP
+        # at which some shot's c sqrt(I_a) reaches K_TOP x its alpha_peak (k_top, above).
         post = shot_likelihood_k(meas, th, y, theta_m_deg, g,
-                                 theta_m_err_deg if use_err else None, k_top=c_top)
+                                 theta_m_err_deg if use_err else None, k_top=k_top)
         iv = k_interval(post, level)
         out.k_low, out.k_high, out.bound = iv["k_low"], iv["k_high"], iv["bound"]
         out.interval_method = ("likelihood integrated over s and theta_m, "

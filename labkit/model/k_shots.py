@@ -436,16 +436,6 @@ def k_prior_sensitivity(post: dict, level: float = ONE_SIGMA,
     return {"default": base, "alternatives": rows, "largest_shift": shift}
 
 
-def _quantile(x, w, p):
-    """Quantile p of a distribution given by mass w on the increasing grid x (linear in x
-    between grid points)."""
-    c = np.cumsum(w)
-    c = np.concatenate([[0.0], c / c[-1]])
-    xe = np.concatenate([[x[0] - (x[1] - x[0]) / 2], (x[1:] + x[:-1]) / 2,
-                         [x[-1] + (x[-1] - x[-2]) / 2]])
-    return float(np.interp(p, c, xe))
-
-
 def fit_k_from_shots(alpha_peak_mps2, theta_deg, collapse, theta_m_deg,
                      g: float = STANDARD_GRAVITY_MPS2,
                      theta_m_err_deg: float | None = None,
